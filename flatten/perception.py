@@ -1,0 +1,182 @@
+"""The paper's perception: cloth mask, centre of mass, and the block Gabor wrinkle map.
+
+Image coordinates everywhere: u right, v down, origin at the top-left pixel's centre.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from flatten.gabor import (
+    BlockGrid,
+    FastGaborBank,
+    GaborParams,
+    reference_block_responses,
+)
+from flatten.images import check_mask, check_rgb
+from flatten.segmentation import SegmentParams, coverage_of, segment_cloth
+
+__all__ = [
+    "GaborParams",
+    "NoClothError",
+    "SegmentParams",
+    "WrinkleDetector",
+    "WrinkleMap",
+    "center_of_mass",
+    "require_cloth",
+    "segment_cloth",
+    "wrinkle_map",
+]
+
+# Below this share of the image the mask is taken as "no cloth in view".
+MIN_CLOTH_COVERAGE = 0.005
+
+
+class NoClothError(ValueError):
+    """The cloth mask is empty or nearly so."""
+
+
+def require_cloth(mask: np.ndarray, min_coverage: float = MIN_CLOTH_COVERAGE) -> float:
+    """Return the mask's coverage, or raise NoClothError when it is below `min_coverage`."""
+    cov = coverage_of(mask)
+    if cov < min_coverage:
+        raise NoClothError(
+            f"no cloth found: the mask covers {cov:.2%} of the image (need >= {min_coverage:.2%}); "
+            "check the segmentation's HSV bounds or auto threshold and that the camera sees the cloth"
+        )
+    return cov
+
+
+def center_of_mass(mask: np.ndarray) -> tuple[float, float]:
+    """Cloth centre of mass (u, v) in pixels; the mask must not be empty."""
+    m = cv2.moments(mask.view(np.uint8), binaryImage=True)
+    if m["m00"] == 0:
+        raise NoClothError("no cloth found: the mask is empty, so it has no centre of mass")
+    return m["m10"] / m["m00"], m["m01"] / m["m00"]
+
+
+@dataclass(frozen=True)
+class WrinkleMap:
+    """Per-block wrinkle magnitude and stretching direction (arrays of shape (rows, cols)).
+
+    magnitude: max over orientations of the block's summed Gabor energy.
+    direction: stretching direction, perpendicular to the wrinkle lines, radians in
+        [0, pi) (an axis: its sign is chosen by the policy).
+    responses: (rows, cols, N) the summed energy for each orientation.
+    block_centers: (rows, cols, 2) pixel (u, v) of each block's centre.
+    on_cloth: which blocks have at least `min_block_cloth` of their pixels on the cloth.
+    com: the cloth's centre of mass (u, v); mask: the cloth mask used.
+    """
+
+    magnitude: np.ndarray
+    direction: np.ndarray
+    responses: np.ndarray
+    block_centers: np.ndarray
+    on_cloth: np.ndarray
+    com: tuple[float, float]
+    mask: np.ndarray = field(repr=False)
+    grid: BlockGrid = field(repr=False)
+    thetas: np.ndarray = field(repr=False)
+
+    @property
+    def coverage(self) -> float:
+        return coverage_of(self.mask)
+
+    def most_wrinkled(self) -> tuple[int, int]:
+        """(row, col) of the on-cloth block with the largest magnitude."""
+        masked = np.where(self.on_cloth, self.magnitude, -np.inf)
+        if not np.isfinite(masked).any():
+            raise NoClothError(
+                "no cloth found: no block is on the cloth; lower GaborParams.min_block_cloth "
+                "or GaborParams.block_size"
+            )
+        return tuple(int(i) for i in np.unravel_index(np.argmax(masked), masked.shape))
+
+
+def refine_direction(responses: np.ndarray, thetas: np.ndarray) -> np.ndarray:
+    """Orientation between the discrete ones: a Gaussian through the peak and its two
+    neighbours (a parabola in log response), on the pi-periodic circle of orientations.
+
+    The Gabor bank's orientation tuning is close to Gaussian in angle, so this is
+    near exact for a single wrinkle orientation; the shift is clipped to half a step.
+    """
+    n = responses.shape[-1]
+    step = np.pi / n
+    peak = np.argmax(responses, axis=-1)
+    take = lambda offset: np.take_along_axis(responses, ((peak + offset) % n)[..., None], -1)[..., 0]
+    tiny = 1e-12 * (responses.max() + 1e-30)
+    lm, l0, lp = (np.log(np.maximum(take(k), tiny)) for k in (-1, 0, 1))
+    curvature = lm - 2 * l0 + lp
+    with np.errstate(divide="ignore", invalid="ignore"):
+        shift = np.where(curvature < 0, 0.5 * (lm - lp) / curvature, 0.0)
+    shift = np.clip(np.nan_to_num(shift), -0.5, 0.5)
+    return np.mod(thetas[peak] + shift * step, np.pi)
+
+
+def prepare_gray(rgb: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Luminance in [0, 1] minus the cloth's mean, with the table set to that mean so the
+    table and the cloth's outline contribute as little as possible."""
+    gray = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)
+    mean = cv2.mean(gray, mask.view(np.uint8))[0]
+    centred = cv2.subtract(gray, mean, dtype=cv2.CV_32F) * np.float32(1 / 255)
+    centred[~mask] = 0.0
+    return centred
+
+
+class WrinkleDetector:
+    """Holds the filter bank for the image shapes it has seen; reuse it across frames."""
+
+    def __init__(
+        self, params: GaborParams | None = None, segment: SegmentParams | None = None
+    ) -> None:
+        self.params = params or GaborParams()
+        self.segment = segment or SegmentParams()
+        self._banks: dict[tuple[int, int], tuple[BlockGrid, FastGaborBank]] = {}
+
+    def _bank(self, shape: tuple[int, int]) -> tuple[BlockGrid, FastGaborBank]:
+        if shape not in self._banks:
+            self.params.check_fits(shape)
+            grid = BlockGrid.for_image(shape, self.params.block_size)
+            self._banks[shape] = (grid, FastGaborBank(self.params, shape, grid))
+        return self._banks[shape]
+
+    def __call__(
+        self, rgb: np.ndarray, mask: np.ndarray | None = None, reference: bool = False
+    ) -> WrinkleMap:
+        """Wrinkle map of an RGB uint8 image; `mask` (bool, H x W) skips the segmentation.
+        `reference=True` uses the slow per-block implementation."""
+        check_rgb(rgb)
+        shape = rgb.shape[:2]
+        mask = segment_cloth(rgb, self.segment) if mask is None else check_mask(mask, shape)
+        require_cloth(mask)
+        grid, bank = self._bank(shape)
+        gray = prepare_gray(rgb, mask)
+        if reference:
+            responses = reference_block_responses(gray, mask, self.params, grid)
+        else:
+            responses = bank.block_responses(gray, mask)
+        cloth_share = grid.sums(mask) / np.outer(np.diff(grid.v_edges), np.diff(grid.u_edges))
+        return WrinkleMap(
+            magnitude=responses.max(axis=-1),
+            direction=refine_direction(responses, self.params.thetas),
+            responses=responses,
+            block_centers=grid.centers(),
+            on_cloth=cloth_share >= self.params.min_block_cloth,
+            com=center_of_mass(mask),
+            mask=mask,
+            grid=grid,
+            thetas=self.params.thetas,
+        )
+
+
+def wrinkle_map(
+    rgb: np.ndarray,
+    params: GaborParams | None = None,
+    mask: np.ndarray | None = None,
+    segment: SegmentParams | None = None,
+) -> WrinkleMap:
+    """One-off wrinkle map; for a stream of frames keep a `WrinkleDetector`."""
+    return WrinkleDetector(params, segment)(rgb, mask)

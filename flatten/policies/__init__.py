@@ -1,0 +1,34 @@
+"""Policies: `make_policy(name, **params)` -> an object with `act(obs, rng) -> Action`."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from flatten.policies.base import Action, Observation, Policy
+from flatten.policies.heuristic import HeuristicPolicy
+from flatten.policies.proposed import ProposedPolicy
+from flatten.policies.random_point import RandomPolicy
+
+__all__ = ["Action", "Observation", "Policy", "make_policy", "policy_names"]
+
+
+def _registry() -> dict[str, type]:
+    return {"proposed": ProposedPolicy, "random": RandomPolicy, "heuristic": HeuristicPolicy}
+
+
+def policy_names() -> list[str]:
+    return sorted(_registry())
+
+
+def make_policy(name: str, **params: Any) -> Policy:
+    """Build the policy called `name`; unknown names and parameters fail with a one-line
+    ValueError listing what exists."""
+    registry = _registry()
+    if name not in registry:
+        raise ValueError(f"unknown method {name!r}; choose one of: {', '.join(sorted(registry))}")
+    cls = registry[name]
+    try:
+        return cls(**params)
+    except TypeError as err:
+        fields = ", ".join(f for f in cls.__dataclass_fields__ if f != "name")
+        raise ValueError(f"bad parameters for method {name!r} ({err}); it takes: {fields}") from None

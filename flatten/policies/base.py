@@ -1,0 +1,84 @@
+"""What every policy sees and returns: an Observation in, an Action out."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from flatten.images import check_mask, check_rgb
+from flatten.perception import require_cloth
+from flatten.segmentation import SegmentParams, segment_cloth
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One top-down view. `mask` (bool H x W) is the cloth segmentation when the caller
+    already has it; policies segment the image themselves otherwise."""
+
+    rgb: np.ndarray
+    depth: np.ndarray | None = None
+    intrinsics: Any | None = None
+    base_T_cam: np.ndarray | None = None
+    mask: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        check_rgb(self.rgb)
+        if self.mask is not None:
+            object.__setattr__(self, "mask", check_mask(self.mask, self.rgb.shape[:2]))
+
+
+@dataclass(frozen=True)
+class Action:
+    """Press at `pixel` (u, v) and drag along `direction` (du, dv), a unit vector in the
+    image (u right, v down). `info` carries what the policy saw (for overlays and logs)."""
+
+    pixel: tuple[float, float]
+    direction: tuple[float, float]
+    info: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
+
+    def __post_init__(self) -> None:
+        d = np.asarray(self.direction, dtype=float)
+        n = float(np.hypot(*d))
+        if d.shape != (2,) or not np.isfinite(n) or n == 0.0:
+            raise ValueError(f"Action.direction must be a non-zero (du, dv), got {self.direction}")
+        object.__setattr__(self, "direction", (float(d[0] / n), float(d[1] / n)))
+        object.__setattr__(self, "pixel", (float(self.pixel[0]), float(self.pixel[1])))
+
+
+class Policy(Protocol):
+    name: str
+
+    def act(self, obs: Observation, rng: np.random.Generator) -> Action: ...
+
+
+def random_unit(rng: np.random.Generator) -> tuple[float, float]:
+    angle = rng.uniform(0.0, 2.0 * np.pi)
+    return float(np.cos(angle)), float(np.sin(angle))
+
+
+def away_from(com: tuple[float, float], point: tuple[float, float], rng: np.random.Generator) -> tuple[float, float]:
+    """Unit vector from the centre of mass to `point`; a random one when they coincide
+    (the drag then has no preferred side)."""
+    d = np.subtract(point, com)
+    n = float(np.hypot(*d))
+    return (float(d[0] / n), float(d[1] / n)) if n > 1e-6 else random_unit(rng)
+
+
+def nearest_cloth_pixel(mask: np.ndarray, point: tuple[float, float]) -> tuple[float, float]:
+    """`point` itself when it lies on the cloth, else the closest cloth pixel."""
+    u, v = int(round(point[0])), int(round(point[1]))
+    h, w = mask.shape
+    if 0 <= v < h and 0 <= u < w and mask[v, u]:
+        return float(u), float(v)
+    vs, us = np.nonzero(mask)
+    k = int(np.argmin((us - point[0]) ** 2 + (vs - point[1]) ** 2))
+    return float(us[k]), float(vs[k])
+
+
+def cloth_mask(obs: Observation, segment: SegmentParams) -> np.ndarray:
+    """The observation's mask, or the segmentation of its image; NoClothError if empty."""
+    mask = obs.mask if obs.mask is not None else segment_cloth(obs.rgb, segment)
+    require_cloth(mask)
+    return mask

@@ -1,0 +1,25 @@
+"""Random baseline: a uniformly drawn cloth pixel, dragged away from the centre of mass."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from flatten.perception import center_of_mass
+from flatten.policies.base import Action, Observation, away_from, cloth_mask
+from flatten.segmentation import SegmentParams
+
+
+@dataclass
+class RandomPolicy:
+    segment: SegmentParams = field(default_factory=SegmentParams)
+    name: str = "random"
+
+    def act(self, obs: Observation, rng: np.random.Generator) -> Action:
+        mask = cloth_mask(obs, self.segment)
+        vs, us = np.nonzero(mask)
+        k = int(rng.integers(len(us)))
+        point = (float(us[k]), float(vs[k]))
+        com = center_of_mass(mask)
+        return Action(pixel=point, direction=away_from(com, point, rng), info={"com": com, "mask": mask})
