@@ -49,7 +49,8 @@ def dataclass_from(cls: type[T], values: dict[str, Any], prefix: str) -> T:
     try:
         return cls(**converted)
     except (TypeError, ValueError) as err:
-        raise UsageError(str(err)) from None
+        # Name the key as the user wrote it (gabor.wavelength), not the class field.
+        raise UsageError(str(err).replace(f"{cls.__name__}.", f"{prefix}.")) from None
 
 
 def take_group(overrides: dict[str, Any], group: str) -> dict[str, Any]:

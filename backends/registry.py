@@ -1,0 +1,35 @@
+"""The one place that turns a backend's name into a workcell, importing it only then (so
+perception, policies and their tests never import a simulator)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from flatten.cli import UsageError
+from flatten.hal import Workcell
+from flatten.operators import CrumpleStyle
+
+BACKENDS = ("sapien",)
+
+
+def check_backend(name: str) -> None:
+    if name not in BACKENDS:
+        raise UsageError(f"unknown backend {name!r}; choose one of: {', '.join(BACKENDS)}")
+
+
+def check_backend_config(name: str, values: dict[str, Any]) -> None:
+    """Validate a backend's config without starting it (one-line UsageError)."""
+    check_backend(name)
+    if name == "sapien":
+        from backends.sapien.workcell import SapienConfig
+
+        SapienConfig.from_dict(values)
+
+
+def make_workcell(name: str, values: dict[str, Any], operator: CrumpleStyle) -> Workcell:
+    check_backend(name)
+    if name == "sapien":
+        from backends.sapien.workcell import make_sapien_workcell
+
+        return make_sapien_workcell(values, operator)
+    raise AssertionError(name)  # check_backend covers every name

@@ -1,0 +1,26 @@
+# SAPIEN 3 (PhysX, CPU rendering on lavapipe) + a Warp XPBD cloth.
+name: sapien
+device: cpu                  # Warp device of the cloth: cpu, cuda or auto
+cloth_center_xy: [0.5, 0.0]  # where the flat cloth lies, robot base frame (m)
+cloth_rgb: [0.1, 0.25, 0.85]
+cloth_every: 10              # arm physics steps (1/500 s) per cloth step
+cloth:                       # backends/sapien/cloth.py ClothParams
+  size_m: 0.35
+  resolution: 40
+  mass_kg: 0.1
+  table_friction: 0.9
+  finger_friction: 1.0
+crumple:                     # how the simulated operator moves the cloth (step 3)
+  grasp_radius_m: 0.012
+  drop_height_m: 0.02
+scene:                       # backends/sapien/scene.py SceneConfig
+  width: 720
+  height: 720
+  fovy_deg: 60.0
+  shadows: true
+arm:                         # backends/sapien/arm.py ArmConfig
+  observe_height: 0.45
+  move_speed: 0.25
+press:                       # backends/sapien/arm.py PressDragConfig
+  press_force: 4.0
+  drag_speed: 0.05

@@ -1,0 +1,5 @@
+# For tests and smoke runs: the same steps, at most 3 of them.
+name: quick
+max_steps: 3
+drag_distance_m: 0.08
+flat_threshold: 0.99

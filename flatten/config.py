@@ -1,0 +1,89 @@
+"""From a composed Hydra config to validated dataclasses: every user mistake becomes a
+one-line UsageError naming the key."""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+
+from flatten.cli import UsageError, dataclass_from
+from flatten.gabor import GaborParams
+from flatten.operators import CrumpleStyle
+from flatten.procedure import ProtocolParams
+from flatten.segmentation import SegmentParams
+
+CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
+GROUPS = ("backend", "method", "operator", "protocol", "perception")
+
+
+def group_options(group: str) -> list[str]:
+    return sorted(p.stem for p in (CONF_DIR / group).glob("*.yaml"))
+
+
+def check_choice(group: str, choice: str) -> None:
+    options = group_options(group)
+    if choice not in options:
+        raise UsageError(f"unknown {group} {choice!r}; choose one of: {', '.join(options)}")
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    backend: str
+    backend_config: dict[str, Any]
+    method: str
+    method_params: dict[str, Any]
+    operator: CrumpleStyle
+    protocol: ProtocolParams
+    segment: SegmentParams
+    gabor: GaborParams
+    trial: int
+    seed: int
+
+    @classmethod
+    def from_config(cls, cfg: DictConfig) -> "TrialSpec":
+        raw = OmegaConf.to_container(cfg, resolve=True)
+        assert isinstance(raw, dict)
+        for group in GROUPS:
+            if not isinstance(raw.get(group), dict) or "name" not in raw[group] and group != "perception":
+                raise UsageError(f"config group {group} is missing or has no name; pick one with {group}=...")
+        trial = raw.get("trial", 0)
+        if not isinstance(trial, int) or isinstance(trial, bool) or trial < 0:
+            raise UsageError(f"trial must be a non-negative integer, got {trial!r}")
+        operator_values = dict(raw["operator"])
+        operator = dataclass_from(CrumpleStyle, {k: tuple(v) if isinstance(v, list) else v for k, v in operator_values.items()}, "operator")
+        protocol_values = {k: v for k, v in raw["protocol"].items() if k != "name"}
+        protocol = dataclass_from(ProtocolParams, protocol_values, "protocol")
+        perception = raw["perception"]
+        unknown = sorted(set(perception) - {"segment", "gabor"})
+        if unknown:
+            raise UsageError(f"unknown key perception.{unknown[0]}; perception takes: gabor, segment")
+        segment = dataclass_from(SegmentParams, dict(perception.get("segment") or {}), "perception.segment")
+        gabor = dataclass_from(GaborParams, dict(perception.get("gabor") or {}), "perception.gabor")
+        seed = raw.get("seed")
+        if seed is None:
+            seed = zlib.crc32(f"{operator.name}:{trial}".encode())
+        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+            raise UsageError(f"seed must be a non-negative integer or null, got {seed!r}")
+        method = raw["method"]
+        return cls(
+            backend=str(raw["backend"]["name"]),
+            backend_config={k: v for k, v in raw["backend"].items() if k != "name"},
+            method=str(method["name"]),
+            method_params=dict(method.get("params") or {}),
+            operator=operator,
+            protocol=protocol,
+            segment=segment,
+            gabor=gabor,
+            trial=trial,
+            seed=seed,
+        )
+
+    def policy_params(self) -> dict[str, Any]:
+        params = dict(self.method_params) | {"segment": self.segment}
+        if self.method == "proposed":
+            params["gabor"] = self.gabor
+        return params

@@ -1,0 +1,320 @@
+"""Cartesian impedance control and inverse kinematics on a Pinocchio model.
+
+Shared by the simulated arms: each backend reads joint positions and velocities from its
+physics engine, asks `CartesianImpedanceController.torque` for joint torques and applies
+them. Only numpy and Pinocchio here; the URDF comes in as a path
+(`flatten.robot_model.panda_finger_urdf()` for the Panda with the finger).
+
+Conventions: poses are 4x4 homogeneous matrices `base_T_frame` in the model's root frame
+(the robot base); twists and wrenches are 6-vectors [linear; angular] in base axes, at the
+controlled frame's origin (Pinocchio's LOCAL_WORLD_ALIGNED).
+
+The control law (Albu-Schaeffer/Ott style, without inertia shaping):
+
+    e   = [p_des - p ;  R log3(R^T R_des)]             pose error, base axes
+    F   = sat(Lambda a_des + K e + D (xdot_des - J qdot))   wrench at the tool, saturated
+    tau = J^T F + N^T (K_n (q_n - q) - D_n qdot) + C(q, qdot) qdot + g(q)
+    tau = clip(tau, -tau_max, tau_max)  (+ an optional torque-rate limit)
+
+with D from the damping-ratio "factorisation design" D = zeta (A K1 + K1 A), A = sqrt(Lambda),
+K1 = sqrt(K), Lambda = (J M^-1 J^T)^-1 the task-space inertia, and N^T either the
+dynamically consistent null-space projector I - J^T Lambda J M^-1 or the simple
+I - J^T pinv(J)^T.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import pinocchio as pin
+
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+class IKError(RuntimeError):
+    """Inverse kinematics did not reach the target within tolerance."""
+
+
+def _sym_sqrt(a: np.ndarray) -> np.ndarray:
+    w, v = np.linalg.eigh(0.5 * (a + a.T))
+    return (v * np.sqrt(np.clip(w, 0.0, None))) @ v.T
+
+
+def pose_error(base_T_tool: np.ndarray, base_T_target: np.ndarray) -> np.ndarray:
+    """6-vector [p_target - p ; R log3(R^T R_target)] in base axes (metres, radians)."""
+    R = base_T_tool[:3, :3]
+    e = np.empty(6)
+    e[:3] = base_T_target[:3, 3] - base_T_tool[:3, 3]
+    e[3:] = R @ pin.log3(R.T @ base_T_target[:3, :3])
+    return e
+
+
+class ArmModel:
+    """A fixed-base Pinocchio model of an arm plus a named tool frame.
+
+    q vectors have `nq` entries in the model's joint order (`joint_names`).
+    """
+
+    def __init__(self, urdf_path: str | Path, tool_frame: str = "finger_tip"):
+        self.urdf_path = Path(urdf_path)
+        self.model: pin.Model = pin.buildModelFromUrdf(str(self.urdf_path))
+        self.data: pin.Data = self.model.createData()
+        if not self.model.existFrame(tool_frame):
+            raise ValueError(f"{urdf_path} has no frame {tool_frame!r}")
+        self.tool_frame = tool_frame
+        self.tool_id = self.model.getFrameId(tool_frame)
+        self.nq, self.nv = self.model.nq, self.model.nv
+        self.joint_names = [self.model.names[i] for i in range(1, self.model.njoints)]
+        self.q_lower = np.array(self.model.lowerPositionLimit)
+        self.q_upper = np.array(self.model.upperPositionLimit)
+        self.effort_limit = np.array(self.model.effortLimit)
+
+    def frame_id(self, frame: str | None) -> int:
+        return self.tool_id if frame is None else self.model.getFrameId(frame)
+
+    def fk(self, q: np.ndarray, frame: str | None = None) -> np.ndarray:
+        """base_T_frame (4x4) at configuration q; the tool frame by default."""
+        pin.framesForwardKinematics(self.model, self.data, np.asarray(q, float))
+        return self.data.oMf[self.frame_id(frame)].homogeneous.copy()
+
+    def jacobian(self, q: np.ndarray, frame: str | None = None) -> np.ndarray:
+        """6 x nv frame Jacobian, LOCAL_WORLD_ALIGNED (base axes, at the frame origin)."""
+        q = np.asarray(q, float)
+        pin.computeJointJacobians(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
+        return pin.getFrameJacobian(self.model, self.data, self.frame_id(frame), LWA).copy()
+
+    def tool_twist(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Tool twist [v; w] in base axes at the tool origin."""
+        return self.jacobian(q) @ np.asarray(qd, float)
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        return pin.computeGeneralizedGravity(self.model, self.data, np.asarray(q, float)).copy()
+
+    def nle(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """C(q, qd) qd + g(q), Pinocchio's nonLinearEffects (the RNEA with zero acceleration)."""
+        return pin.nonLinearEffects(self.model, self.data, np.asarray(q, float),
+                                    np.asarray(qd, float)).copy()
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        M = pin.crba(self.model, self.data, np.asarray(q, float))
+        return np.triu(M) + np.triu(M, 1).T
+
+    def clip_q(self, q: np.ndarray, margin: float = 0.0) -> np.ndarray:
+        return np.clip(q, self.q_lower + margin, self.q_upper - margin)
+
+    def solve_ik(
+        self,
+        target_pose: np.ndarray,
+        q0: np.ndarray,
+        *,
+        frame: str | None = None,
+        q_rest: np.ndarray | None = None,
+        rest_weight: float = 0.05,
+        damping: float = 1e-3,
+        max_iters: int = 400,
+        step: float = 1.0,
+        tol_pos: float = 1e-5,
+        tol_rot: float = 1e-4,
+        limit_margin: float = 0.02,
+    ) -> np.ndarray:
+        """Damped-least-squares IK: q with fk(q, frame) == target_pose (4x4 base_T_frame).
+
+        Starts from q0; a small null-space pull towards q_rest (default q0) keeps the
+        posture near the start. Joint limits (minus `limit_margin`) are enforced by
+        clipping. Raises IKError if the tolerances are not met after `max_iters`.
+        """
+        model, data = self.model, self.data
+        fid = self.frame_id(frame)
+        target = pin.SE3(np.asarray(target_pose, float))
+        q = self.clip_q(np.asarray(q0, float).copy(), limit_margin)
+        q_rest = q.copy() if q_rest is None else np.asarray(q_rest, float)
+        err = np.full(6, np.inf)
+        for _ in range(max_iters):
+            pin.framesForwardKinematics(model, data, q)
+            current = data.oMf[fid]
+            err = pin.log6(current.actInv(target)).vector  # in the frame's own axes
+            if np.linalg.norm(err[:3]) < tol_pos and np.linalg.norm(err[3:]) < tol_rot:
+                return q
+            iMd = current.actInv(target)
+            J = pin.computeFrameJacobian(model, data, q, fid, pin.ReferenceFrame.LOCAL)
+            J = pin.Jlog6(iMd.inverse()) @ J  # d(err)/dq = -J
+            J_pinv = J.T @ np.linalg.inv(J @ J.T + damping**2 * np.eye(6))
+            dq = J_pinv @ err
+            dq += (np.eye(self.nv) - J_pinv @ J) @ (rest_weight * (q_rest - q))
+            q = self.clip_q(pin.integrate(model, q, step * dq), limit_margin)
+        raise IKError(
+            f"IK for frame {model.frames[fid].name!r} did not converge: "
+            f"|dp| = {np.linalg.norm(err[:3]):.2e} m, |dR| = {np.linalg.norm(err[3:]):.2e} rad")
+
+
+def solve_ik(model: ArmModel, target_pose: np.ndarray, q0: np.ndarray, **kwargs) -> np.ndarray:
+    """Functional form of `ArmModel.solve_ik`."""
+    return model.solve_ik(target_pose, q0, **kwargs)
+
+
+@dataclass
+class ImpedanceGains:
+    """Gains of the Cartesian impedance law (SI units, base axes).
+
+    stiffness: [kx, ky, kz] N/m and [krx, kry, krz] Nm/rad of the tool spring.
+    damping_ratio: zeta of the factorisation-design damping; or give `damping` (6,) to
+        use a fixed diagonal damping [N s/m, Nm s/rad] instead.
+    nullspace_stiffness / nullspace_damping: joint-space posture spring (Nm/rad, Nm s/rad)
+        projected into the task null space ("dynamic": dynamically consistent, "pinv":
+        pseudo-inverse projector).
+    max_force / max_moment: saturation of the norm of the linear / angular part of the
+        commanded wrench; wrench_limit (6,) optionally clips each component as well (e.g. a
+        small |Fz| for pressing).
+    torque_scale: fraction of the URDF effort limits used as torque saturation.
+    max_torque_rate: Nm/s limit on the change of commanded torque (Franka: 1000), needs dt.
+    """
+
+    stiffness: np.ndarray = field(
+        default_factory=lambda: np.array([1500.0, 1500.0, 1500.0, 80.0, 80.0, 80.0]))
+    damping_ratio: float = 1.0
+    damping: np.ndarray | None = None
+    nullspace_stiffness: float = 5.0
+    nullspace_damping: float | None = None  # default 2 sqrt(k_n) (unit inertia)
+    nullspace: Literal["dynamic", "pinv"] = "dynamic"
+    max_force: float = 60.0
+    max_moment: float = 10.0
+    wrench_limit: np.ndarray | None = None
+    torque_scale: float = 1.0
+    max_torque_rate: float | None = 1000.0
+
+    def __post_init__(self) -> None:
+        self.stiffness = np.asarray(self.stiffness, float).reshape(6)
+        if self.damping is not None:
+            self.damping = np.asarray(self.damping, float).reshape(6)
+        if self.wrench_limit is not None:
+            self.wrench_limit = np.asarray(self.wrench_limit, float).reshape(6)
+        if np.any(self.stiffness < 0):
+            raise ValueError(f"stiffness must be >= 0, got {self.stiffness}")
+        if self.nullspace not in ("dynamic", "pinv"):
+            raise ValueError(f"nullspace must be 'dynamic' or 'pinv', got {self.nullspace!r}")
+
+    def replace(self, **changes) -> "ImpedanceGains":
+        return dataclasses.replace(self, **changes)
+
+
+@dataclass
+class ControllerState:
+    """What the last `torque` call saw and commanded (for logs and tests)."""
+
+    tool_pose: np.ndarray
+    tool_twist: np.ndarray
+    pose_error: np.ndarray
+    wrench: np.ndarray
+    tau: np.ndarray
+
+
+class CartesianImpedanceController:
+    """tau = J^T F + null-space posture + C qd + g, with wrench and torque saturation."""
+
+    def __init__(self, model: ArmModel, gains: ImpedanceGains | None = None,
+                 q_nullspace: np.ndarray | None = None):
+        self.model = model
+        self.gains = gains or ImpedanceGains()
+        self.q_nullspace = None if q_nullspace is None else np.asarray(q_nullspace, float)
+        self.state: ControllerState | None = None
+        self._tau_prev: np.ndarray | None = None
+
+    def reset(self) -> None:
+        self._tau_prev = None
+        self.state = None
+
+    def torque(
+        self,
+        q: np.ndarray,
+        qd: np.ndarray,
+        base_T_target: np.ndarray,
+        target_twist: np.ndarray | None = None,
+        dt: float | None = None,
+        feedforward_wrench: np.ndarray | None = None,
+        target_accel: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Joint torques (nv,) that pull the tool towards base_T_target (4x4).
+
+        target_twist (6,) and target_accel (6,) are the target's velocity and acceleration
+        (base axes); the acceleration enters as the feedforward Lambda a_des, so a moving
+        target is tracked without lag even with a soft spring."""
+        m, g = self.model, self.gains
+        model, data = m.model, m.data
+        q = np.asarray(q, float)
+        qd = np.asarray(qd, float)
+
+        pin.computeAllTerms(model, data, q, qd)  # M, nle, Jacobians, kinematics
+        pin.updateFramePlacements(model, data)
+        base_T_tool = data.oMf[m.tool_id].homogeneous
+        J = pin.getFrameJacobian(model, data, m.tool_id, LWA)
+        M = np.triu(data.M) + np.triu(data.M, 1).T
+        Minv_Jt = np.linalg.solve(M, J.T)
+        Lambda = np.linalg.inv(J @ Minv_Jt + 1e-6 * np.eye(6))
+
+        e = pose_error(base_T_tool, base_T_target)
+        xd = J @ qd
+        xd_des = np.zeros(6) if target_twist is None else np.asarray(target_twist, float)
+        if g.damping is not None:
+            D = np.diag(g.damping)
+        else:
+            A = _sym_sqrt(Lambda)
+            K1 = np.diag(np.sqrt(g.stiffness))
+            D = g.damping_ratio * (A @ K1 + K1 @ A)
+        F = g.stiffness * e + D @ (xd_des - xd)
+        if target_accel is not None:
+            F = F + Lambda @ np.asarray(target_accel, float)
+        if feedforward_wrench is not None:
+            F = F + np.asarray(feedforward_wrench, float)
+        F = self.saturate_wrench(F)
+
+        tau = J.T @ F
+        if g.nullspace_stiffness > 0 or g.nullspace_damping:
+            q_n = self.q_nullspace if self.q_nullspace is not None else q
+            kn = g.nullspace_stiffness
+            dn = 2.0 * np.sqrt(kn) if g.nullspace_damping is None else g.nullspace_damping
+            tau0 = kn * (q_n - q) - dn * qd
+            if g.nullspace == "dynamic":
+                Nt = np.eye(m.nv) - J.T @ Lambda @ Minv_Jt.T
+            else:
+                J_pinv = np.linalg.pinv(J, rcond=1e-4)
+                Nt = np.eye(m.nv) - J.T @ J_pinv.T
+            tau = tau + Nt @ tau0
+        tau = tau + data.nle
+
+        tau_max = g.torque_scale * m.effort_limit
+        if dt is not None and g.max_torque_rate is not None and self._tau_prev is not None:
+            step = g.max_torque_rate * dt
+            tau = np.clip(tau, self._tau_prev - step, self._tau_prev + step)
+        tau = np.clip(tau, -tau_max, tau_max)
+        self._tau_prev = tau.copy()
+        self.state = ControllerState(base_T_tool.copy(), xd, e, F, tau.copy())
+        return tau
+
+    def saturate_wrench(self, F: np.ndarray) -> np.ndarray:
+        g = self.gains
+        F = F.copy()
+        if g.wrench_limit is not None:
+            F = np.clip(F, -g.wrench_limit, g.wrench_limit)
+        for sl, limit in ((slice(0, 3), g.max_force), (slice(3, 6), g.max_moment)):
+            n = np.linalg.norm(F[sl])
+            if n > limit:
+                F[sl] *= limit / n
+        return F
+
+
+def joint_impedance_torque(model: ArmModel, q: np.ndarray, qd: np.ndarray, q_des: np.ndarray,
+                           stiffness: float | np.ndarray = 200.0,
+                           damping: float | np.ndarray | None = None,
+                           qd_des: np.ndarray | None = None) -> np.ndarray:
+    """tau = K (q_des - q) + D (qd_des - qd) + C qd + g, clipped to the effort limits."""
+    k = np.broadcast_to(np.asarray(stiffness, float), (model.nv,))
+    d = 2.0 * np.sqrt(k) if damping is None else np.broadcast_to(np.asarray(damping, float),
+                                                                 (model.nv,))
+    qd_des = np.zeros(model.nv) if qd_des is None else np.asarray(qd_des, float)
+    tau = k * (np.asarray(q_des) - q) + d * (qd_des - qd) + model.nle(q, qd)
+    return np.clip(tau, -model.effort_limit, model.effort_limit)

@@ -1,0 +1,176 @@
+"""The hardware abstraction layer: what a workcell (simulated or real) offers the procedure.
+
+Units: metres, radians, seconds. Poses are 4x4 homogeneous matrices named `a_T_b`
+(they map points in frame b to frame a). Camera frames follow OpenCV: z forward,
+x right, y down; image u right, v down, origin at the top-left pixel's centre.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import cv2
+import numpy as np
+
+DistortionModel = Literal["none", "brown_conrady"]
+
+
+class BackendError(RuntimeError):
+    """The workcell cannot run here (a driver, a device or a connection is missing); the
+    message is one line saying what to install or check."""
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole intrinsics with an optional distortion model.
+
+    `brown_conrady` takes OpenCV's coefficients (k1, k2, p1, p2, k3).
+    """
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    model: DistortionModel = "none"
+    coeffs: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.width <= 0 or self.height <= 0:
+            raise ValueError(f"Intrinsics width/height must be positive, got {self.width}x{self.height}")
+        if not (self.fx > 0 and self.fy > 0):
+            raise ValueError(f"Intrinsics fx, fy must be positive, got {self.fx}, {self.fy}")
+        if self.model not in ("none", "brown_conrady"):
+            raise ValueError(f"Intrinsics.model must be 'none' or 'brown_conrady', got {self.model!r}")
+        if self.model == "brown_conrady" and len(self.coeffs) != 5:
+            raise ValueError(f"brown_conrady needs 5 coefficients (k1, k2, p1, p2, k3), got {len(self.coeffs)}")
+
+    @property
+    def K(self) -> np.ndarray:
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def _dist(self) -> np.ndarray:
+        return np.asarray(self.coeffs if self.model != "none" else (), dtype=np.float64)
+
+    def project(self, points_cam: np.ndarray) -> np.ndarray:
+        """(n, 3) points in the camera frame -> (n, 2) pixels (u, v)."""
+        pts = np.atleast_2d(np.asarray(points_cam, dtype=np.float64))
+        if self.model == "none":
+            return np.stack([self.fx * pts[:, 0] / pts[:, 2] + self.cx, self.fy * pts[:, 1] / pts[:, 2] + self.cy], 1)
+        pixels, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), self.K, self._dist)
+        return pixels.reshape(-1, 2)
+
+    def rays(self, pixels: np.ndarray) -> np.ndarray:
+        """(n, 2) pixels -> (n, 3) camera-frame directions with z = 1 (undistorted)."""
+        px = np.atleast_2d(np.asarray(pixels, dtype=np.float64))
+        if self.model == "none":
+            xy = np.stack([(px[:, 0] - self.cx) / self.fx, (px[:, 1] - self.cy) / self.fy], 1)
+        else:
+            xy = cv2.undistortPoints(px.reshape(-1, 1, 2), self.K, self._dist).reshape(-1, 2)
+        return np.hstack([xy, np.ones((len(xy), 1))])
+
+    def deproject(self, pixels: np.ndarray, depth: np.ndarray | float) -> np.ndarray:
+        """(n, 2) pixels and their depth along z (metres) -> (n, 3) camera-frame points."""
+        return self.rays(pixels) * np.reshape(np.asarray(depth, dtype=np.float64), (-1, 1))
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "width": self.width, "height": self.height, "fx": self.fx, "fy": self.fy,
+            "cx": self.cx, "cy": self.cy, "model": self.model, "coeffs": list(self.coeffs),
+        }
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One capture: colour, depth along the optical axis in metres (NaN where unknown),
+    the intrinsics, the camera pose in the robot base frame, and a timestamp (s)."""
+
+    rgb: np.ndarray
+    depth: np.ndarray | None
+    intrinsics: Intrinsics
+    base_T_cam: np.ndarray
+    stamp: float
+
+
+@dataclass(frozen=True)
+class DragResult:
+    """What a press-and-drag did, in the base frame: where the finger touched down and
+    where it lifted, the largest normal force measured (N), and whether it completed."""
+
+    start: np.ndarray
+    end: np.ndarray
+    max_normal_force: float
+    completed: bool = True
+    message: str = ""
+
+
+class Camera(ABC):
+    @abstractmethod
+    def capture(self) -> Frame: ...
+
+
+class Arm(ABC):
+    @abstractmethod
+    def tool_pose(self) -> np.ndarray:
+        """base_T_tool now."""
+
+    @abstractmethod
+    def move_to(self, base_T_tool: np.ndarray) -> None: ...
+
+    @abstractmethod
+    def press_drag(self, start: np.ndarray, direction: np.ndarray, distance: float) -> DragResult:
+        """Press the fingertip down onto the table at `start` (base frame; only x, y are
+        binding), drag `distance` metres along the horizontal unit `direction`, lift."""
+
+    @abstractmethod
+    def home(self) -> None:
+        """Go to the observe pose (the camera looks down at the cloth)."""
+
+
+@dataclass
+class Workcell(ABC):
+    """A camera, an arm, how the camera sits on the arm (`tool_T_cam`), and the operator's
+    steps of the protocol. `table_z` is the table top's height in the base frame (the
+    fallback plane for pixels without depth)."""
+
+    camera: Camera
+    arm: Arm
+    tool_T_cam: np.ndarray
+    table_z: float
+    name: str = field(default="workcell")
+
+    @abstractmethod
+    def make_flat(self) -> None:
+        """Procedure step 1: lay the cloth flat."""
+
+    @abstractmethod
+    def make_wrinkles(self, rng: np.random.Generator) -> None:
+        """Procedure step 3: the operator wrinkles the cloth (its style is the workcell's
+        operator configuration; every random choice comes from `rng`)."""
+
+    def observe(self) -> Frame:
+        """Go to the observe pose and capture."""
+        self.arm.home()
+        return self.camera.capture()
+
+    def health(self) -> str | None:
+        """None while the workcell is fine, else a one-line reason to stop the trial
+        (a simulated cloth that blew up, a lost connection)."""
+        return None
+
+    def ground_truth(self) -> dict[str, Any] | None:
+        """Privileged state (simulation only): e.g. the cloth mesh. None on real cells."""
+        return None
+
+    def close(self) -> None:
+        """Release the simulator or the hardware."""
+
+    def __enter__(self) -> "Workcell":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,134 @@
+"""`python -m flatten.run [backend=sapien] [method=proposed] [operator=moderate] [protocol=paper] [trial=0]`
+
+One flattening trial per job (Hydra; `-m` sweeps, e.g. `-m method=proposed,random trial=0,1,2`,
+`hydra/launcher=joblib` runs the jobs on all cores). Each job writes `results.json` and
+`steps.png` into its output directory.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import sys
+from pathlib import Path
+from typing import Any
+
+import cv2
+import hydra
+import numpy as np
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+
+from backends.registry import check_backend_config, make_workcell
+from flatten.cli import UsageError, fail
+from flatten.config import CONF_DIR, GROUPS, TrialSpec, check_choice
+from flatten.hal import BackendError, Frame
+from flatten.overlay import draw_overlay
+from flatten.perception import NoClothError
+from flatten.policies import Action, make_policy
+from flatten.procedure import StepRecord, run_trial
+
+
+class StepStrip:
+    """Collects the image each decision was made on, with its overlay, for steps.png."""
+
+    def __init__(self, tile: int = 240, per_row: int = 6) -> None:
+        self.tile, self.per_row = tile, per_row
+        self.tiles: list[np.ndarray] = []
+
+    def on_frame(self, step: int, stage: str, frame: Frame, mask: np.ndarray) -> None:
+        if stage in ("flat", "wrinkled"):
+            self._add(frame.rgb, f"{stage}")
+
+    def on_action(self, step: int, decided_on: Frame, action: Action, record: StepRecord) -> None:
+        self._add(draw_overlay(decided_on.rgb, action), f"step {step}  R={record.relative_coverage:.3f}")
+
+    def _add(self, rgb: np.ndarray, label: str) -> None:
+        tile = cv2.resize(rgb, (self.tile, self.tile), interpolation=cv2.INTER_AREA)
+        cv2.putText(tile, label, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
+        self.tiles.append(tile)
+
+    def image(self) -> np.ndarray:
+        tiles = self.tiles + [np.zeros_like(self.tiles[0])] * (-len(self.tiles) % self.per_row)
+        rows = [np.hstack(tiles[i : i + self.per_row]) for i in range(0, len(tiles), self.per_row)]
+        return np.vstack(rows)
+
+
+def write_json_atomic(path: Path, data: dict[str, Any]) -> None:
+    """Write to a temporary file, then rename: a reader never sees half a file."""
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2))
+    os.replace(tmp, path)
+
+
+def run_job(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
+    spec = TrialSpec.from_config(cfg)
+    policy = make_policy(spec.method, **spec.policy_params())
+    strip = StepStrip()
+    with make_workcell(spec.backend, spec.backend_config, spec.operator) as cell:
+        result = run_trial(cell, policy, spec.protocol, spec.segment, np.random.default_rng(spec.seed), strip)
+    record = {
+        "backend": spec.backend, "method": spec.method, "operator": spec.operator.name,
+        "protocol": cfg.protocol.name, "trial": spec.trial, "seed": spec.seed,
+    } | result.as_dict() | {
+        "host": socket.gethostname(),
+        "config": OmegaConf.to_container(cfg, resolve=True),
+        "complete": True,
+    }
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if cfg.get("strip", True) and strip.tiles:
+        cv2.imwrite(str(out_dir / "steps.png"), strip.image()[..., ::-1])
+    write_json_atomic(out_dir / "results.json", record)
+    return record
+
+
+@hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
+def app(cfg: DictConfig) -> None:
+    out_dir = Path(HydraConfig.get().runtime.output_dir)
+    try:
+        record = run_job(cfg, out_dir)
+    except (UsageError, NoClothError) as err:
+        fail(str(err))
+    except BackendError as err:
+        fail(str(err), code=1)
+    summary = {k: record[k] for k in ("backend", "method", "operator", "trial", "steps", "success", "stop_reason")}
+    summary |= {"final_R": round(record["relative_coverage"][-1], 4), "wall_time_s": round(record["wall_time_s"], 1),
+                "results": str(out_dir / "results.json")}
+    print(json.dumps(summary), flush=True)
+
+
+def prevalidate(argv: list[str]) -> None:
+    """Refuse a bad group choice or value before Hydra makes an output directory."""
+    overrides = [a for a in argv if not a.startswith("-")]
+    multirun = any(a in ("-m", "--multirun") for a in argv)
+    for arg in overrides:
+        key, _, value = arg.partition("=")
+        if key.lstrip("+~") in GROUPS:
+            for choice in value.split(",") if multirun else [value]:
+                check_choice(key.lstrip("+~"), choice)
+    if multirun:
+        return
+    from hydra import compose, initialize_config_dir
+
+    plain = [a for a in overrides if not a.startswith("hydra")]
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        try:
+            cfg = compose("config", overrides=plain)
+        except Exception as err:  # Hydra's own override errors: one line of what it says
+            lines = [line.strip() for line in str(err).strip().splitlines() if line.strip()]
+            raise UsageError(" ".join(lines[:2])[:300]) from None
+    spec = TrialSpec.from_config(cfg)
+    check_backend_config(spec.backend, spec.backend_config)
+
+
+def main() -> None:
+    try:
+        prevalidate(sys.argv[1:])
+    except UsageError as err:
+        fail(str(err))
+    app()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,213 @@
+"""The SAPIEN workcell as the procedure uses it: arm + Warp cloth + camera, end to end."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+
+from backends.registry import make_workcell
+from flatten import robot_model
+from flatten.config import CONF_DIR, TrialSpec
+from flatten.geometry import depth_at, direction_to_base, invert, pixel_to_base, transform
+from flatten.metrics import coverage
+from flatten.operators import CrumpleStyle, PickLiftDrop
+from flatten.policies import make_policy
+from flatten.procedure import ProtocolParams, run_trial
+from flatten.run import run_job
+from flatten.segmentation import SegmentParams, segment_cloth
+
+from conftest import REPO
+
+STYLE = CrumpleStyle(name="test", picks=(1, 1))
+
+
+def compose_config(*overrides: str):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose("config", overrides=["protocol=quick", *overrides])
+
+
+@pytest.fixture(scope="module")
+def cell():
+    spec = TrialSpec.from_config(compose_config())
+    with make_workcell("sapien", spec.backend_config, STYLE) as workcell:
+        yield workcell
+
+
+def top_area(cell) -> float:
+    return cell.cloth.coverage_area()
+
+
+def test_pixel_to_base_chain_within_3_mm(cell):
+    cell.make_flat()
+    frame = cell.observe()
+    base_T_cam = cell.arm.tool_pose() @ cell.tool_T_cam  # the chain of the paper
+    np.testing.assert_allclose(base_T_cam, frame.base_T_cam, atol=1e-6)
+    vertices = cell.cloth.positions()
+    rng = np.random.default_rng(0)
+    errors_plane, errors_depth = [], []
+    for i in rng.choice(len(vertices), 25, replace=False):
+        true_point = vertices[i]
+        pixel = frame.intrinsics.project(transform(invert(base_T_cam), true_point[None]))[0]
+        on_plane = pixel_to_base(tuple(pixel), frame.intrinsics, base_T_cam, cell.table_z)
+        with_depth = pixel_to_base(tuple(pixel), frame.intrinsics, base_T_cam, cell.table_z,
+                                   depth_at(frame.depth, tuple(pixel), window=0))
+        errors_plane.append(np.linalg.norm((on_plane - true_point)[:2]))
+        errors_depth.append(np.linalg.norm(with_depth - true_point))
+    print(f"pixel->base error: table plane max {1e3 * max(errors_plane):.2f} mm, "
+          f"depth max {1e3 * max(errors_depth):.2f} mm")
+    assert max(errors_plane) < 0.003
+    assert max(errors_depth) < 0.003
+
+
+def test_drag_stretches_locally_and_the_ball_does_not_sink(cell):
+    cell.make_flat()
+    d = 0.08
+    x0 = cell.cloth.positions()
+    # Near the edge, dragged inwards: a flat, nearly inextensible cloth pulled outwards
+    # slides whole (a real one does too); pushed inwards it must crease, not slide.
+    start = np.array([0.5 - 0.13, 0.03, 0.0])
+    under = np.linalg.norm(x0[:, :2] - start[:2], axis=1) < 0.006
+    assert under.any()
+    direction = np.array([1.0, 0.0, 0.0])
+    sink = []
+
+    def watch(t, ball, velocity):
+        x = cell.cloth.positions()
+        # the cloth between the ball and the table (vertices below the ball's centre)
+        near = (np.linalg.norm(x[:, :2] - ball[:2], axis=1) < 0.5 * robot_model.BALL_RADIUS) & (x[:, 2] < ball[2])
+        if near.any():
+            # how far the ball's bottom lies below the top of that cloth
+            sink.append(x[near, 2].max() + cell.config.cloth.thickness / 2 - (ball[2] - robot_model.BALL_RADIUS))
+
+    cell.arm.add_step_hook(watch, every=10)
+    try:
+        result = cell.arm.press_drag(start, direction, d)
+    finally:
+        cell.arm.remove_step_hook(watch)
+    assert result.completed, result.message
+    x1 = cell.cloth.positions()
+    moved = (x1[under] - x0[under])[:, :2] @ direction[:2]
+    centroid = np.linalg.norm((x1.mean(axis=0) - x0.mean(axis=0))[:2])
+    print(f"drag d={d}: nodes under the finger moved {moved.min():.4f}..{moved.max():.4f} m, "
+          f"centroid {centroid:.4f} m, deepest sink {1e3 * max(sink):.2f} mm, peak force "
+          f"{result.max_normal_force:.1f} N")
+    assert moved.min() >= 0.8 * d
+    assert centroid <= 0.4 * d
+    assert max(sink) <= 0.005
+    assert cell.health() is None
+
+
+def test_unfolding_a_folded_corner_raises_coverage(cell):
+    cell.make_flat()
+    flat = top_area(cell)
+    # The operator folds the corner nearest the robot's left over onto the cloth.
+    cell.pick_lift_drop(PickLiftDrop(grasp=(0.0, 0.0), lift_m=0.06, carry_xy=(0.12, 0.12)))
+    folded = top_area(cell)
+    assert folded < 0.93 * flat
+    frame = cell.observe()
+    mask = segment_cloth(frame.rgb)
+    before = coverage(mask)
+    # Press on the folded-over flap and drag it back out towards where the corner was.
+    corner = cell.cloth.positions()[0]
+    start = corner[:2] - 0.015 * np.array([1.0, 1.0]) / np.sqrt(2)
+    cell.arm.press_drag(np.r_[start, 0.0], np.array([-1.0, -1.0, 0.0]) / np.sqrt(2), 0.12)
+    after_area = top_area(cell)
+    after = coverage(segment_cloth(cell.observe().rgb))
+    print(f"corner fold: area flat {flat:.4f}, folded {folded:.4f}, after the drag {after_area:.4f} m^2; "
+          f"image coverage {before:.3f} -> {after:.3f}")
+    assert after_area > folded + 0.3 * (flat - folded)
+    assert after > before
+
+
+def test_a_blown_up_cloth_ends_the_trial_with_a_reason(cell):
+    cell.make_flat()
+    original = cell.make_wrinkles
+
+    def explode(rng):
+        x = cell.cloth.positions()
+        x[5] = np.nan
+        cell.cloth.set_positions(x)
+
+    cell.make_wrinkles = explode
+    try:
+        result = run_trial(cell, make_policy("random"), ProtocolParams(max_steps=2), SegmentParams(),
+                           np.random.default_rng(0))
+    finally:
+        cell.make_wrinkles = original
+    assert result.stop_reason.startswith("sim_unstable: ")
+    assert "NaN" in result.stop_reason
+    assert result.steps == 0 and not result.success
+    cell.make_flat()
+    assert cell.health() is None
+
+
+@pytest.mark.parametrize("method", ["proposed", "random", "heuristic"])
+def test_quick_trial_end_to_end(method, tmp_path):
+    cfg = compose_config(f"method={method}", "operator=gentle", "trial=1")
+    record = run_job(cfg, tmp_path)
+    saved = json.loads((tmp_path / "results.json").read_text())
+    assert saved["method"] == method and saved["backend"] == "sapien"
+    for key in ("full_coverage", "initial_coverage", "coverage", "steps", "success", "stop_reason",
+                "wall_time_s", "actions", "seed", "operator", "trial"):
+        assert key in saved
+    assert saved["stop_reason"] in ("flat", "max_steps"), saved["stop_reason"]
+    assert len(saved["coverage"]) == saved["steps"] + 1
+    assert saved["initial_coverage"] < saved["full_coverage"]
+    for action in saved["actions"]:
+        assert len(action["pixel"]) == 2 and len(action["start_base"]) == 3
+    assert (tmp_path / "steps.png").is_file()
+    assert record["steps"] == saved["steps"]
+
+
+def test_same_trial_twice_gives_the_same_results(tmp_path):
+    cfg = compose_config("method=random", "operator=moderate", "trial=2")
+    a = run_job(cfg, tmp_path / "a")
+    b = run_job(cfg, tmp_path / "b")
+    for record in (a, b):
+        record.pop("wall_time_s")
+    assert a == b
+
+
+def test_cli_runs_a_trial_and_refuses_bad_input(tmp_path):
+    def run(*args):
+        return subprocess.run([sys.executable, "-m", "flatten.run", *args], cwd=tmp_path,
+                              capture_output=True, text=True, timeout=600,
+                              env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)})
+
+    done = run("protocol=quick", "method=heuristic", "trial=0", f"hydra.run.dir={tmp_path / 'run'}")
+    assert done.returncode == 0, done.stderr[-2000:]
+    summary = json.loads(done.stdout.strip().splitlines()[-1])
+    assert summary["method"] == "heuristic" and (tmp_path / "run" / "results.json").is_file()
+    for args, message in [
+        (["backend=nope"], "unknown backend 'nope'; choose one of: "),
+        (["method=nope"], "unknown method 'nope'; choose one of: heuristic, proposed, random"),
+        (["protocol.drag_distance_m=-0.1"], "protocol.drag_distance_m must be positive"),
+        (["backend.cloth.resolution=0"], "backend.cloth.resolution must be >= 2"),
+    ]:
+        done = run(*args)
+        assert done.returncode == 2, (args, done.stderr)
+        assert message in done.stderr and len(done.stderr.strip().splitlines()) == 1
+        assert not (tmp_path / "outputs").exists()  # nothing left behind
+
+
+def test_missing_vulkan_driver_is_a_one_line_error(tmp_path):
+    done = subprocess.run(
+        [sys.executable, "-m", "flatten.run", "protocol=quick", f"hydra.run.dir={tmp_path}"],
+        cwd=REPO, capture_output=True, text=True, timeout=300,
+        env={"VK_ICD_FILENAMES": str(tmp_path / "none.json"), "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)},
+    )
+    assert done.returncode == 1
+    assert "mesa-vulkan-drivers" in done.stderr
+    assert "Traceback" not in done.stderr
+
+
+def test_direction_to_base_matches_the_camera(cell):
+    frame = cell.observe()
+    # Image "up" (-v) is +x in the base frame at the observe pose.
+    d = direction_to_base((360.0, 360.0), (0.0, -1.0), frame.intrinsics, frame.base_T_cam, cell.table_z)
+    np.testing.assert_allclose(d, [1.0, 0.0, 0.0], atol=1e-3)
