@@ -2,12 +2,15 @@
 PY := .venv/bin/python
 IMAGE ?= data/examples/wrinkled_cloth.jpg
 
-.PHONY: setup run test bench clean
+.PHONY: setup run perceive test bench clean
 
 setup:
 	@bash scripts/setup.sh
 
 run: setup
+	$(PY) -m flatten.run $(ARGS)
+
+perceive: setup
 	$(PY) -m flatten.perceive $(IMAGE) out=overlay.png
 
 test: setup
@@ -15,6 +18,7 @@ test: setup
 
 bench: setup
 	$(PY) -m flatten.bench perception
+	$(PY) -m flatten.bench sim backend=sapien
 
 clean:
 	rm -rf .venv build *.egg-info

@@ -26,6 +26,16 @@ def check_backend_config(name: str, values: dict[str, Any]) -> None:
         SapienConfig.from_dict(values)
 
 
+def bench_backend(name: str, values: dict[str, Any], seconds: float = 2.0) -> list[dict[str, Any]]:
+    """The backend's own simulation figures (simulated seconds per wall second)."""
+    check_backend(name)
+    if name == "sapien":
+        from backends.sapien.bench import bench_sapien
+
+        return bench_sapien(values, seconds)
+    raise AssertionError(name)
+
+
 def make_workcell(name: str, values: dict[str, Any], operator: CrumpleStyle) -> Workcell:
     check_backend(name)
     if name == "sapien":

@@ -1,14 +1,18 @@
 """`python -m flatten.bench perception [frames=50] [gabor.KEY=V ...]`
+`python -m flatten.bench sim [backend=sapien] [seconds=2] [trial=true] [HYDRA OVERRIDES ...]`
 
-Prints one JSON line per figure. Runs on one core (OpenCV and the FFTs single-threaded)
-so that the figures are comparable across machines of different sizes.
+Prints one JSON line per figure. Runs on one core (the process is pinned to one CPU, and
+OpenCV and the FFTs are single-threaded) so that the figures compare across machines.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import sys
+import tempfile
 import time
+from pathlib import Path
 from typing import Any, Callable
 
 import cv2
@@ -53,10 +57,56 @@ def bench_perception(frames: int = 50, reference_frames: int = 3, gabor: GaborPa
     return rows
 
 
-def main(argv: list[str]) -> list[dict]:
+def pin_to_one_core() -> None:
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+
+
+def bench_sim(argv: list[str]):
+    """Backend figures, then one protocol=quick trial timed end to end."""
+    from hydra import compose, initialize_config_dir
+
+    from backends.registry import bench_backend, check_backend_config
+    from flatten.config import CONF_DIR, TrialSpec, check_choice
+    from flatten.run import run_job
+
+    options = dict(arg.split("=", 1) for arg in argv if arg.split("=", 1)[0] in ("seconds", "trial"))
+    hydra_args = [arg for arg in argv if arg.split("=", 1)[0] not in ("seconds", "trial")]
+    for arg in hydra_args:
+        key, _, value = arg.partition("=")
+        if key in ("backend", "method", "operator", "protocol"):
+            check_choice(key, value)
+    try:
+        seconds = float(options.get("seconds", 2.0))
+    except ValueError:
+        raise UsageError(f"seconds must be a number, got {options['seconds']!r}") from None
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("config", overrides=["protocol=quick", *hydra_args])
+    spec = TrialSpec.from_config(cfg)
+    check_backend_config(spec.backend, spec.backend_config)
+    common = {"bench": "sim", "backend": spec.backend}
+    for row in bench_backend(spec.backend, spec.backend_config, seconds):
+        yield common | row
+    if options.get("trial", "true").lower() in ("1", "true", "yes"):
+        with tempfile.TemporaryDirectory() as out:
+            t0 = time.perf_counter()
+            record = run_job(cfg, Path(out))
+            wall = time.perf_counter() - t0
+        per_step = record["wall_time_s"] / max(1, record["steps"] + 1)  # +1: flat + wrinkling
+        yield common | {
+            "part": "protocol=quick trial", "method": spec.method, "operator": spec.operator.name,
+            "steps": record["steps"], "wall_s": round(wall, 1), "procedure_wall_s": round(record["wall_time_s"], 1),
+            "paper_trial_estimate_s": round(wall - record["wall_time_s"] + 21 * per_step, 1),
+        }
+
+
+def main(argv: list[str]):
     positional, overrides = parse_overrides(argv)
+    pin_to_one_core()
+    if positional[:1] == ["sim"]:
+        return bench_sim(argv[1:])
     if positional != ["perception"]:
-        raise UsageError("usage: python -m flatten.bench perception [frames=50] [gabor.KEY=V ...]")
+        raise UsageError("usage: python -m flatten.bench perception|sim [KEY=VALUE ...]")
     gabor = dataclass_from(GaborParams, take_group(overrides, "gabor"), "gabor")
     frames = overrides.pop("frames", 50)
     if overrides:
@@ -72,3 +122,5 @@ if __name__ == "__main__":
             print(json.dumps(row), flush=True)
     except UsageError as err:
         fail(str(err))
+    except KeyboardInterrupt:
+        fail("interrupted", code=130)

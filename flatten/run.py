@@ -91,7 +91,11 @@ def app(cfg: DictConfig) -> None:
     except (UsageError, NoClothError) as err:
         fail(str(err))
     except BackendError as err:
-        fail(str(err), code=1)
+        print(f"error: {err}", file=sys.stderr, flush=True)
+        sys.stdout.flush()
+        # A simulator that failed half-way through start-up can crash in interpreter
+        # teardown (SAPIEN without a Vulkan device segfaults there): leave at once.
+        os._exit(1)
     summary = {k: record[k] for k in ("backend", "method", "operator", "trial", "steps", "success", "stop_reason")}
     summary |= {"final_R": round(record["relative_coverage"][-1], 4), "wall_time_s": round(record["wall_time_s"], 1),
                 "results": str(out_dir / "results.json")}

@@ -211,3 +211,14 @@ def test_direction_to_base_matches_the_camera(cell):
     # Image "up" (-v) is +x in the base frame at the observe pose.
     d = direction_to_base((360.0, 360.0), (0.0, -1.0), frame.intrinsics, frame.base_T_cam, cell.table_z)
     np.testing.assert_allclose(d, [1.0, 0.0, 0.0], atol=1e-3)
+
+
+def test_multirun_on_both_cores_with_joblib(tmp_path):
+    done = subprocess.run(
+        [sys.executable, "-m", "flatten.run", "-m", "hydra/launcher=joblib", "method=random,heuristic",
+         "protocol=quick", "protocol.max_steps=1", "trial=0", f"hydra.sweep.dir={tmp_path}"],
+        cwd=REPO, capture_output=True, text=True, timeout=600,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    found = sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("results.json"))
+    assert found == ["sapien/heuristic/moderate/trial_0/results.json", "sapien/random/moderate/trial_0/results.json"]

@@ -42,6 +42,13 @@ class ClothParams:
     thickness: float = 0.003  # cloth thickness = collision margin (vertices sit at thickness/2)
     table_friction: float = 0.9  # Coulomb, cloth on table
     finger_friction: float = 1.0  # Coulomb, cloth on fingertip ball
+    # Grip limit: a pinched patch follows the finger only while the finger's friction beats
+    # the friction under the patch plus the pull of the cloth it drags:
+    # mu_finger*F >= mu_under*F + pull, pull = sliding friction of the vertices the grip's
+    # tethers are dragging.  Beyond that the finger slips and keeps slipping (kinetic < static)
+    # until it lifts, so a taut flat cloth stays put while a fold's top layer (mu_under =
+    # self_friction) is pulled open.  finger_force stands in for Finger.force when not given.
+    finger_force: float = 4.0  # N, the arm's press force (PressDragConfig.press_force)
     self_friction: float = 0.3  # Coulomb, cloth on cloth: lower than on the table, so a fold can be slid open
     # XPBD with one sweep per substep is only as stiff as the substeps are small: at 1/600 s
     # the friction of a dragged band stretched the cloth ~15 % and it sprang back on release.
@@ -92,7 +99,7 @@ class ClothParams:
                 fail(name, "> 0")
         for name in ("stretch_compliance", "shear_compliance", "bend_compliance", "compression_compliance",
                      "damping", "table_friction", "finger_friction", "self_friction", "pinch_min_radius",
-                     "self_collision_distance"):
+                     "self_collision_distance", "finger_force"):
             if getattr(self, name) < 0:
                 fail(name, ">= 0")
         if self.substep_dt > 0.01:
@@ -117,6 +124,7 @@ class Finger:
     center: np.ndarray  # (3,) m
     radius: float  # m
     velocity: np.ndarray = None  # (3,) m/s, zero when None
+    force: float | None = None  # N pressing the cloth onto the table; None: ClothParams.finger_force
 
     def __post_init__(self) -> None:
         self.center = np.asarray(self.center, dtype=np.float64).reshape(3)
@@ -126,6 +134,8 @@ class Finger:
             raise ValueError(f"Finger center/velocity must be finite, got {self.center}, {self.velocity}")
         if not (math.isfinite(self.radius) and self.radius > 0):
             raise ValueError(f"Finger.radius must be > 0, got {self.radius!r}")
+        if self.force is not None and not (math.isfinite(self.force) and self.force >= 0):
+            raise ValueError(f"Finger.force must be >= 0 N, got {self.force!r}")
 
 
 # ----------------------------------------------------------------------------- kernels
@@ -169,6 +179,26 @@ def _pinch_candidates(x: wp.array(dtype=wp.vec3), pinched: wp.array(dtype=int), 
 
 
 @wp.kernel
+def _grip_state(pin_count: wp.array(dtype=int), cand_top: wp.array(dtype=float), resist: wp.array(dtype=int),
+                grip_mu: wp.array(dtype=float), force: wp.array(dtype=float), slipped: wp.array(dtype=int),
+                ball_c: wp.array(dtype=wp.vec3), ball_r: wp.array(dtype=float), ball_on: wp.array(dtype=int),
+                k: int, table_z: float, pinch_gap: float, mu_ball: float, mu_table: float, mu_self: float,
+                layer_h: float):
+    # one thread: does the finger still hold its patch?  (see ClothParams.finger_force)
+    if ball_on[0] == 0 or ball_c[k][2] - ball_r[0] - table_z > pinch_gap:
+        slipped[0] = 0  # lifted: the next touch grips afresh
+        return
+    if pin_count[0] == 0:
+        # a grip may start now: the patch's underside rubs on the table, or on a lower layer
+        grip_mu[0] = mu_table
+        if cand_top[0] > layer_h:
+            grip_mu[0] = mu_self
+        return
+    if float(resist[0]) * 1.0e-6 > (mu_ball - grip_mu[0]) * force[0]:
+        slipped[0] = 1
+
+
+@wp.kernel
 def _predict(x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), x_prev: wp.array(dtype=wp.vec3),
              inv_m: wp.array(dtype=float), w: wp.array(dtype=float), pinched: wp.array(dtype=int),
              grabbed: wp.array(dtype=int), grab_target: wp.array(dtype=wp.vec3),
@@ -176,7 +206,7 @@ def _predict(x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), x_prev: wp.
              depth_self: wp.array(dtype=float),
              ball_c: wp.array(dtype=wp.vec3), ball_v: wp.array(dtype=wp.vec3),
              ball_r: wp.array(dtype=float), ball_on: wp.array(dtype=int), sub_dt: wp.array(dtype=float),
-             pin_count: wp.array(dtype=int), cand_top: wp.array(dtype=float),
+             pin_count: wp.array(dtype=int), cand_top: wp.array(dtype=float), slipped: wp.array(dtype=int),
              k: int, remaining: int, gravity: float, damping: float, max_speed: float,
              table_z: float, r_c: float, pinch_gap: float, pinch_min_r: float, pinch_release: float,
              layer_gap: float):
@@ -198,7 +228,7 @@ def _predict(x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), x_prev: wp.
         c = ball_c[k]
         r = ball_r[0]
         gap = c[2] - r - table_z  # ball bottom above the table
-        if gap <= pinch_gap:
+        if gap <= pinch_gap and slipped[0] == 0:
             r_pin = _pinch_radius(gap, r, pinch_gap, pinch_min_r)
             dx = p[0] - c[0]
             dy = p[1] - c[1]
@@ -252,9 +282,11 @@ def _pinch_tethers(pinched: wp.array(dtype=int), pin_count: wp.array(dtype=int),
 
 
 @wp.kernel
-def _roll_pinch_count(pin_count: wp.array(dtype=int), cand_top: wp.array(dtype=float)):
+def _roll_pinch_count(pin_count: wp.array(dtype=int), cand_top: wp.array(dtype=float), resist: wp.array(dtype=int)):
     pin_count[0] = pin_count[1]
     pin_count[1] = 0
+    resist[0] = resist[1]
+    resist[1] = 0
     cand_top[0] = -1.0e9
 
 
@@ -348,8 +380,9 @@ def _collide(x: wp.array(dtype=wp.vec3), w: wp.array(dtype=float),
              ball_c: wp.array(dtype=wp.vec3), ball_r: wp.array(dtype=float), ball_on: wp.array(dtype=int),
              supports: wp.array(dtype=int, ndim=2), tether_to: wp.array(dtype=int),
              tether_len: wp.array(dtype=float), pin_tether_to: wp.array(dtype=int),
-             pin_tether_len: wp.array(dtype=float), texture: wp.array(dtype=float), k: int, table_z: float, r_c: float,
-             layer_gap: float, support_radius: float):
+             pin_tether_len: wp.array(dtype=float), texture: wp.array(dtype=float), resist: wp.array(dtype=int),
+             k: int, table_z: float, r_c: float, layer_gap: float, support_radius: float, count: int,
+             g: float, mu_table: float, mu_self: float):
     i = wp.tid()
     if w[i] == 0.0:
         return
@@ -359,7 +392,17 @@ def _collide(x: wp.array(dtype=wp.vec3), w: wp.array(dtype=float),
     # or the friction of a dragged band, through 40 edges: without these it stretched 15-500 %
     # and sprang back when let go.
     p = _tether(p, x, tether_to[i], tether_len[i])
-    p = _tether(p, x, pin_tether_to[i], pin_tether_len[i])
+    q = _tether(p, x, pin_tether_to[i], pin_tether_len[i])
+    if count != 0 and (q[0] != p[0] or q[1] != p[1]):
+        # dragged by the grip: the finger has to pay this vertex's sliding friction
+        hz = p[2] - table_z
+        mu = float(0.0)  # hanging: no friction
+        if hz < r_c + 0.5 * layer_gap:
+            mu = mu_table
+        elif hz < r_c + 4.0 * layer_gap:
+            mu = mu_self  # on a lower layer
+        wp.atomic_add(resist, 1, int(mu * g / w[i] * 1.0e6))  # micro-newtons: exact sums, deterministic
+    p = q
     if ball_on[0] != 0:
         d = p - ball_c[k]
         dist = wp.length(d)
@@ -426,8 +469,8 @@ def _friction_velocity(x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), x
                        depth_ball: wp.array(dtype=float), depth_self: wp.array(dtype=float),
                        covered: wp.array(dtype=int), ball_c: wp.array(dtype=wp.vec3),
                        ball_v: wp.array(dtype=wp.vec3), ball_r: wp.array(dtype=float),
-                       sub_dt: wp.array(dtype=float), k: int, mu_table: float, mu_ball: float,
-                       mu_self: float, max_speed: float):
+                       sub_dt: wp.array(dtype=float), slipped: wp.array(dtype=int), k: int, mu_table: float,
+                       mu_ball: float, mu_self: float, max_speed: float):
     i = wp.tid()
     dt = sub_dt[0]
     p = x[i]
@@ -442,7 +485,7 @@ def _friction_velocity(x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), x
             lim_ball = mu_self * depth_ball[i]  # the ball acts through the layer on top
         # cloth on cloth acts against the world: the lower layer barely moves
         lim_tab = mu_table * depth_table[i] + mu_self * depth_self[i]
-        if lim_ball >= lim_tab:
+        if lim_ball >= lim_tab and slipped[0] == 0:  # a slipping finger loses to the table
             p = _table_friction(p, p0, lim_tab)
             p = _ball_friction(p, p0, ball_c[k], ball_v[0] * dt, lim_ball)
         else:
@@ -600,6 +643,10 @@ class WarpCloth:
             self._sub_dt = wp.full(1, params.substep_dt, dtype=float)
             self._pin_count = wp.zeros(2, dtype=int)  # [previous substep, this substep]
             self._cand_top = wp.full(1, -1.0e9, dtype=float)
+            self._resist = wp.zeros(2, dtype=int)  # uN the grip drags [previous substep, this substep]
+            self._grip_mu = wp.zeros(1, dtype=float)  # friction under the gripped patch
+            self._finger_force = wp.full(1, params.finger_force, dtype=float)
+            self._slipped = wp.zeros(1, dtype=int)  # 1: the finger slipped off its patch until it lifts
             self._supports = wp.full((n * n, _SUPPORTS), -1, dtype=int)
             self._covered = wp.zeros(n * n, dtype=int)  # 1: another layer lies on this vertex
             self._tether_to = wp.full(n * n, -1, dtype=int)
@@ -621,7 +668,7 @@ class WarpCloth:
     def reset_flat(self) -> None:
         """Flat, at rest, on the table, nothing grabbed or pinched."""
         self._x.assign(self._rest)
-        for arr in (self._v, self._pinched, self._grabbed, self._pin_count):
+        for arr in (self._v, self._pinched, self._grabbed, self._pin_count, self._resist, self._slipped):
             arr.zero_()
         self._tether_to.fill_(-1)
         self._pin_tether_to.fill_(-1)
@@ -641,6 +688,8 @@ class WarpCloth:
             self._v.assign(np.asarray(velocities, dtype=np.float32).reshape(self.n_vertices, 3))
         self._pinched.zero_()
         self._pin_count.zero_()
+        self._resist.zero_()
+        self._slipped.zero_()
         self._pin_tether_to.fill_(-1)
         self._supports.fill_(-1)  # found again on the next substep
         self._covered.zero_()
@@ -658,6 +707,11 @@ class WarpCloth:
     def pinched(self) -> np.ndarray:
         """Boolean (n,) mask of the vertices stuck to the ball in the last substep."""
         return self._pinched.numpy() != 0
+
+    def grip(self) -> tuple[float, bool]:
+        """(N of sliding friction the grip dragged in the last substep, whether the finger has
+        slipped off its patch since it touched down)."""
+        return float(self._resist.numpy()[0]) * 1e-6, bool(self._slipped.numpy()[0])
 
     def vertex_normals(self) -> np.ndarray:
         x = self.positions()
@@ -730,6 +784,7 @@ class WarpCloth:
             self._ball_c[:n_sub].assign(traj.astype(np.float32))
             self._ball_v.assign(finger.velocity.astype(np.float32)[None, :])
             self._ball_r.fill_(float(finger.radius))
+            self._finger_force.fill_(float(p.finger_force if finger.force is None else finger.force))
             self._ball_on.fill_(1)
         with wp.ScopedDevice(self.device):
             graph = self._graphs.get(n_sub)
@@ -778,11 +833,15 @@ class WarpCloth:
             wp.launch(_pinch_candidates, n, inputs=[
                 self._x, self._pinched, self._grabbed, self._ball_c, self._ball_r, self._ball_on,
                 self._pin_count, self._cand_top, k, self.table_z, p.pinch_gap, p.pinch_min_radius])
+            wp.launch(_grip_state, 1, inputs=[
+                self._pin_count, self._cand_top, self._resist, self._grip_mu, self._finger_force, self._slipped,
+                self._ball_c, self._ball_r, self._ball_on, k, self.table_z, p.pinch_gap, p.finger_friction,
+                p.table_friction, p.self_friction, r_c + 0.5 * gap])
             wp.launch(_predict, n, inputs=[
                 self._x, self._v, self._x_prev, self._inv_m, self._w, self._pinched, self._grabbed,
                 self._grab_target, self._depth_table, self._depth_ball, self._depth_self, self._ball_c,
                 self._ball_v, self._ball_r, self._ball_on, self._sub_dt, self._pin_count, self._cand_top,
-                k, n_sub - k,
+                self._slipped, k, n_sub - k,
                 p.gravity, p.damping, p.max_speed, self.table_z, r_c, p.pinch_gap, p.pinch_min_radius,
                 p.pinch_release_factor, gap])
             for it in range(p.iterations):
@@ -793,15 +852,15 @@ class WarpCloth:
                 wp.launch(_collide, n, inputs=[
                     self._x, self._w, self._depth_table, self._depth_ball, self._depth_self, self._ball_c,
                     self._ball_r, self._ball_on, self._supports, self._tether_to, self._tether_len,
-                    self._pin_tether_to, self._pin_tether_len, self._texture, k, self.table_z, r_c, gap,
-                    self._support_radius])
+                    self._pin_tether_to, self._pin_tether_len, self._texture, self._resist, k, self.table_z, r_c,
+                    gap, self._support_radius, int(it == 0), abs(p.gravity), p.table_friction, p.self_friction])
             wp.launch(_friction_velocity, n, inputs=[
                 self._x, self._v, self._x_prev, self._w, self._depth_table, self._depth_ball,
-                self._depth_self, self._covered, self._ball_c, self._ball_v, self._ball_r, self._sub_dt, k,
-                p.table_friction, p.finger_friction, p.self_friction, p.max_speed])
+                self._depth_self, self._covered, self._ball_c, self._ball_v, self._ball_r, self._sub_dt,
+                self._slipped, k, p.table_friction, p.finger_friction, p.self_friction, p.max_speed])
             wp.launch(_pinch_tethers, n, inputs=[self._pinched, self._pin_count, self._rest_wp, self._pin_tether_to,
                                                  self._pin_tether_len, n, _TETHER_SLACK])
-            wp.launch(_roll_pinch_count, 1, inputs=[self._pin_count, self._cand_top])
+            wp.launch(_roll_pinch_count, 1, inputs=[self._pin_count, self._cand_top, self._resist])
 
     # ------------------------------------------------------------------ checks
     def health(self) -> str | None:

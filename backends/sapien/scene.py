@@ -77,7 +77,8 @@ class SceneConfig:
     floor_rgb: tuple[float, float, float] = (0.30, 0.29, 0.28)
     # lights: ambient + a key light from an angle (shadows show wrinkles) + a weak fill
     ambient: tuple[float, float, float] = (0.18, 0.18, 0.18)
-    key_direction: tuple[float, float, float] = (0.45, 0.55, -0.62)
+    # from the far side of the table (+x) so the arm's shadow falls behind the camera's view
+    key_direction: tuple[float, float, float] = (-0.45, 0.55, -0.62)
     key_rgb: tuple[float, float, float] = (2.6, 2.6, 2.5)
     fill_direction: tuple[float, float, float] = (-0.4, -0.2, -0.9)
     fill_rgb: tuple[float, float, float] = (0.35, 0.35, 0.4)

@@ -85,9 +85,12 @@ def _check_vulkan(err: Exception) -> BackendError:
 
 class SapienWorkcell(Workcell):
     def __init__(self, config: SapienConfig, operator: CrumpleStyle) -> None:
+        import warp as wp
+
         from .arm import ArmConfig, PressDragConfig, SapienArm
         from .scene import SapienCamera, SapienWorkcellScene, SceneConfig
 
+        wp.config.log_level = wp.LOG_WARNING  # no banner or module-load lines on the terminal
         self.config = config
         self.operator = operator
         try:
