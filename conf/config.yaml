@@ -10,6 +10,7 @@ defaults:
 trial: 0
 seed: null            # null: derived from the operator's name and the trial number
 strip: true           # write steps.png, the decision image of every step
+calibration: ground_truth   # or file:PATH/hand_eye.yaml from python -m flatten.calibrate
 
 hydra:
   run:

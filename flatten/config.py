@@ -42,6 +42,7 @@ class TrialSpec:
     gabor: GaborParams
     trial: int
     seed: int
+    calibration: str = "ground_truth"
 
     @classmethod
     def from_config(cls, cfg: DictConfig) -> "TrialSpec":
@@ -69,6 +70,16 @@ class TrialSpec:
         if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
             raise UsageError(f"seed must be a non-negative integer or null, got {seed!r}")
         method = raw["method"]
+        calibration = str(raw.get("calibration", "ground_truth"))
+        if calibration != "ground_truth":
+            if not calibration.startswith("file:"):
+                raise UsageError(f"calibration must be ground_truth or file:PATH, got {calibration!r}")
+            from flatten.calibration import load_hand_eye
+
+            try:
+                load_hand_eye(Path(calibration[len("file:"):]))
+            except ValueError as err:
+                raise UsageError(str(err)) from None
         return cls(
             backend=str(raw["backend"]["name"]),
             backend_config={k: v for k, v in raw["backend"].items() if k != "name"},
@@ -80,7 +91,16 @@ class TrialSpec:
             gabor=gabor,
             trial=trial,
             seed=seed,
+            calibration=calibration,
         )
+
+    def tool_T_cam(self):
+        """The measured mounting to use, or None to keep the workcell's own."""
+        if self.calibration == "ground_truth":
+            return None
+        from flatten.calibration import load_hand_eye
+
+        return load_hand_eye(Path(self.calibration[len("file:"):]))
 
     def policy_params(self) -> dict[str, Any]:
         params = dict(self.method_params) | {"segment": self.segment}

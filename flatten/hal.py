@@ -8,7 +8,7 @@ x right, y down; image u right, v down, origin at the top-left pixel's centre.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import cv2
@@ -130,6 +130,10 @@ class Arm(ABC):
     def home(self) -> None:
         """Go to the observe pose (the camera looks down at the cloth)."""
 
+    def reachable(self, base_T_tool: np.ndarray) -> bool:
+        """Whether `move_to(base_T_tool)` can succeed (inverse kinematics, limits)."""
+        return True
+
 
 @dataclass
 class Workcell(ABC):
@@ -153,9 +157,22 @@ class Workcell(ABC):
         operator configuration; every random choice comes from `rng`)."""
 
     def observe(self) -> Frame:
-        """Go to the observe pose and capture."""
+        """Go to the observe pose and capture. The frame's base_T_cam is the paper's chain,
+        base_T_tool (the arm's report) @ tool_T_cam (the hand-eye calibration), so a wrong
+        calibration shows in where the robot presses."""
         self.arm.home()
-        return self.camera.capture()
+        frame = self.camera.capture()
+        return replace(frame, base_T_cam=self.arm.tool_pose() @ self.tool_T_cam)
+
+    def show_chessboard(self, board: Any) -> np.ndarray | None:
+        """Prepare the calibration scene: clear the table and lay the chessboard on it.
+        Returns base_T_board where the workcell knows it (simulation), else None (a person
+        places the printed board)."""
+        raise NotImplementedError(f"{self.name} has no calibration scene")
+
+    def true_tool_T_cam(self) -> np.ndarray | None:
+        """The camera's true mounting where the workcell knows it (simulation only)."""
+        return None
 
     def health(self) -> str | None:
         """None while the workcell is fine, else a one-line reason to stop the trial

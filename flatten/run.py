@@ -67,6 +67,9 @@ def run_job(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
     policy = make_policy(spec.method, **spec.policy_params())
     strip = StepStrip()
     with make_workcell(spec.backend, spec.backend_config, spec.operator) as cell:
+        measured = spec.tool_T_cam()
+        if measured is not None:
+            cell.tool_T_cam = measured
         result = run_trial(cell, policy, spec.protocol, spec.segment, np.random.default_rng(spec.seed), strip)
     record = {
         "backend": spec.backend, "method": spec.method, "operator": spec.operator.name,

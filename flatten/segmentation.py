@@ -152,12 +152,7 @@ def fit_table_model(features: np.ndarray, params: SegmentParams) -> TableModel:
     reaches the border: start from the median and MAD (right while most of the strip
     is table), then refit a few times on the pixels within 4 deviations."""
     h, w = features.shape[:2]
-    b = max(1, int(round(params.border_fraction * min(h, w))))
-    strip = np.zeros((h, w), bool)
-    strip[:b], strip[-b:], strip[:, :b], strip[:, -b:] = True, True, True, True
-    # Every third pixel of the strip is plenty for 18 coefficients and 9x cheaper.
-    strip[1::3], strip[:, 1::3], strip[2::3], strip[:, 2::3] = False, False, False, False
-    vv, uu = np.nonzero(strip)
+    vv, uu = _strip_pixels(h, w, max(1, int(round(params.border_fraction * min(h, w)))))
     colours = features[vv, uu].astype(np.float64)
     design = _design(uu, vv, (h, w))
     if not params.illumination_field:
@@ -168,13 +163,27 @@ def fit_table_model(features: np.ndarray, params: SegmentParams) -> TableModel:
     residual = colours - design @ coef
     inv_cov = np.linalg.inv(np.diag((1.4826 * np.median(np.abs(residual), axis=0)) ** 2) + floor)
     for _ in range(3):
-        keep = np.einsum("ni,ij,nj->n", residual, inv_cov, residual) <= 16.0
+        whitened = residual @ np.linalg.cholesky(inv_cov)
+        keep = (whitened * whitened).sum(axis=1) <= 16.0
         coef, *_ = np.linalg.lstsq(design[keep], colours[keep], rcond=None)
         residual = colours - design @ coef
         inv_cov = np.linalg.inv(np.cov(residual[keep], rowvar=False) + floor)
     if not params.illumination_field:
         coef = np.vstack([coef, np.zeros((5, 3))])
     return TableModel(coef=coef, inv_cov=inv_cov)
+
+
+def _strip_pixels(h: int, w: int, b: int, step: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """Rows and columns of every `step`-th pixel of the border strip `b` pixels wide
+    (plenty for 18 coefficients, and 16x cheaper than all of them)."""
+    rows = np.arange(0, h, step)
+    cols = np.arange(0, w, step)
+    edge_rows = rows[(rows < b) | (rows >= h - b)]
+    edge_cols = cols[(cols < b) | (cols >= w - b)]
+    mid_rows = rows[(rows >= b) & (rows < h - b)]
+    top_v, top_u = np.repeat(edge_rows, len(cols)), np.tile(cols, len(edge_rows))
+    side_v, side_u = np.repeat(mid_rows, len(edge_cols)), np.tile(edge_cols, len(mid_rows))
+    return np.concatenate([top_v, side_v]), np.concatenate([top_u, side_u])
 
 
 def _design(uu: np.ndarray, vv: np.ndarray, shape: tuple[int, int]) -> np.ndarray:

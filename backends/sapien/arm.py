@@ -315,6 +315,14 @@ class SapienArm(hal.Arm):
         return self.settle() if settle else float(np.linalg.norm(
             self.controller.state.pose_error[:3]))
 
+    def reachable(self, base_T_tool: np.ndarray) -> bool:
+        """IK converges within the joint limits from the observe configuration."""
+        try:
+            self.model.solve_ik(np.asarray(base_T_tool, float), self.observe_configuration())
+        except IKError:
+            return False
+        return True
+
     def home(self) -> float:
         """Go to the observe pose (the home of this workcell)."""
         return self.move_to(self.observe_pose())

@@ -327,6 +327,27 @@ class SapienWorkcellScene:
         self._markers.append(entity)
         return entity
 
+    def add_chessboard(self, board, base_T_board: np.ndarray) -> list[sapien.Entity]:
+        """A printed chessboard (visual only, 1 mm white plate, black squares on it) lying at
+        `base_T_board` (board z points into the board). `board` is a
+        `flatten.calibration.Chessboard`."""
+        world_T_board = np.linalg.inv(self.base_T_world) @ base_T_board
+        x0, y0, x1, y1 = board.extent()
+        # the plate's top face is the board plane z = 0 (z points down into the board)
+        plate = self.scene.create_actor_builder()
+        plate.add_box_visual(pose=sapien.Pose([(x0 + x1) / 2, (y0 + y1) / 2, 0.0005]),
+                             half_size=[(x1 - x0) / 2, (y1 - y0) / 2, 0.0005],
+                             material=_material((0.95, 0.95, 0.95), roughness=0.9))
+        half = board.square_m / 2
+        black = _material((0.03, 0.03, 0.03), roughness=0.9)
+        for cx, cy in board.dark_squares():
+            plate.add_box_visual(pose=sapien.Pose([cx, cy, -0.00005]), half_size=[half, half, 0.00005],
+                                 material=black)
+        plate.set_initial_pose(matrix_to_pose(world_T_board))
+        entity = plate.build_static(name="chessboard")
+        self._markers.append(entity)
+        return [entity]
+
     def clear_markers(self) -> None:
         for m in self._markers:
             self.scene.remove_entity(m)

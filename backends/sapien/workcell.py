@@ -16,7 +16,7 @@ import numpy as np
 
 from flatten import robot_model
 from flatten.cli import UsageError, dataclass_from
-from flatten.hal import BackendError, Frame, Workcell
+from flatten.hal import BackendError, Workcell
 from flatten.operators import CrumpleStyle, PickLiftDrop, plan_crumple
 
 from .cloth import ClothParams, Finger, WarpCloth
@@ -107,6 +107,7 @@ class SapienWorkcell(Workcell):
                                device=config.device)
         self.visual = scene.add_cloth_visual(config.cloth_rgb)
         self._cloth_dt = config.cloth_every * scene.timestep
+        self._calibrating = False
         arm.add_step_hook(self._step_cloth, every=config.cloth_every)
         camera = SapienCamera(scene, before_capture=self._draw_cloth)
         super().__init__(camera=camera, arm=arm, tool_T_cam=robot_model.tool_T_cam(),
@@ -116,10 +117,13 @@ class SapienWorkcell(Workcell):
     def _step_cloth(self, t: float, ball: np.ndarray, ball_velocity: np.ndarray) -> None:
         # The hook sees the ball at the end of the last physics step; stepping the cloth
         # with that velocity over the next interval keeps the two in lockstep.
+        if self._calibrating:
+            return
         self.cloth.step(self._cloth_dt, Finger(center=ball, radius=robot_model.BALL_RADIUS, velocity=ball_velocity))
 
     def _draw_cloth(self) -> None:
-        self.visual.update(self.cloth.positions(), self.cloth.faces())
+        if not self._calibrating:
+            self.visual.update(self.cloth.positions(), self.cloth.faces())
 
     # --- protocol steps --------------------------------------------------------------
     def make_flat(self) -> None:
@@ -165,12 +169,23 @@ class SapienWorkcell(Workcell):
         for _ in range(max(1, math.ceil(self.operator.settle_s / m.dt))):
             cloth.step(m.dt)
 
-    def observe(self) -> Frame:
-        self.arm.home()
-        return self.camera.capture()
+    def show_chessboard(self, board) -> np.ndarray:
+        """Takes the cloth off the table and lays the board flat, face up, under the observe
+        pose (board x along base x, z down)."""
+        from flatten.geometry import pose, rot_x
+
+        self.visual.remove()  # the cloth is neither drawn nor stepped while calibrating
+        centre = np.array([*self.config.cloth_center_xy, self.table_z + 0.001])
+        base_T_board = pose(rot_x(np.pi), centre - rot_x(np.pi) @ board.center())
+        self.scene.add_chessboard(board, base_T_board)
+        self._calibrating = True
+        return base_T_board
+
+    def true_tool_T_cam(self) -> np.ndarray:
+        return robot_model.tool_T_cam()
 
     def health(self) -> str | None:
-        return self.cloth.health()
+        return None if self._calibrating else self.cloth.health()
 
     def ground_truth(self) -> dict[str, Any]:
         return {"vertices": self.cloth.positions(), "faces": self.cloth.faces(),
