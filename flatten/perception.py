@@ -106,9 +106,13 @@ def refine_direction(responses: np.ndarray, thetas: np.ndarray) -> np.ndarray:
     n = responses.shape[-1]
     step = np.pi / n
     peak = np.argmax(responses, axis=-1)
-    take = lambda offset: np.take_along_axis(responses, ((peak + offset) % n)[..., None], -1)[..., 0]
     tiny = 1e-12 * (responses.max() + 1e-30)
-    lm, l0, lp = (np.log(np.maximum(take(k), tiny)) for k in (-1, 0, 1))
+
+    def log_at(offset: int) -> np.ndarray:
+        picked = np.take_along_axis(responses, ((peak + offset) % n)[..., None], -1)[..., 0]
+        return np.log(np.maximum(picked, tiny))
+
+    lm, l0, lp = log_at(-1), log_at(0), log_at(1)
     curvature = lm - 2 * l0 + lp
     with np.errstate(divide="ignore", invalid="ignore"):
         shift = np.where(curvature < 0, 0.5 * (lm - lp) / curvature, 0.0)
