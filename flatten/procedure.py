@@ -46,6 +46,7 @@ class StepRecord:
     coverage: float
     relative_coverage: float
     max_normal_force: float
+    drag_completed: bool = True
     fallback: str | None = None
 
 
@@ -144,7 +145,8 @@ def run_trial(
             step=step, pixel=list(action.pixel), direction_px=list(action.direction),
             start_base=[float(x) for x in start], direction_base=[float(x) for x in direction],
             coverage=current, relative_coverage=result.relative_coverage[-1],
-            max_normal_force=float(drag.max_normal_force), fallback=action.info.get("fallback"),
+            max_normal_force=float(drag.max_normal_force), drag_completed=bool(drag.completed),
+            fallback=action.info.get("fallback"),
         )
         result.actions.append(record)
         observer.on_action(step, decided_on, action, record)
