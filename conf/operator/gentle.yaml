@@ -1,7 +1,8 @@
-# One pick near an edge or corner, a low lift: folds a flap over (easy tasks).
+# One pick near an edge or a corner, folded over towards the middle: a flap (easy tasks).
 name: gentle
 picks: [1, 1]
 lift_m: [0.04, 0.08]
-carry_m: [0.04, 0.09]
+carry_m: [0.05, 0.10]
 pick_radius: 1.0
+carry_spread_deg: 30
 settle_s: 0.6

@@ -1,7 +1,8 @@
-# Three or four higher picks: a crumpled cloth (hard tasks).
+# Three or four picks, higher, folded over the middle: a crumpled cloth (hard tasks).
 name: heavy
 picks: [3, 4]
-lift_m: [0.08, 0.15]
-carry_m: [0.05, 0.12]
-pick_radius: 0.8
+lift_m: [0.08, 0.14]
+carry_m: [0.05, 0.11]
+pick_radius: 0.9
+carry_spread_deg: 60
 settle_s: 0.6

@@ -1,7 +1,8 @@
-# Two picks anywhere: folds and a few wrinkles.
+# Two picks, each folded towards the middle: overlapping folds and wrinkles.
 name: moderate
 picks: [2, 2]
 lift_m: [0.05, 0.10]
-carry_m: [0.04, 0.10]
+carry_m: [0.05, 0.12]
 pick_radius: 0.9
+carry_spread_deg: 45
 settle_s: 0.6
