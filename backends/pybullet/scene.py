@@ -1,0 +1,241 @@
+"""The rigid world of the PyBullet workcell: table, floor, the Panda + finger, the eye-in-hand
+camera (TinyRenderer on the CPU) and a visual-only proxy of the cloth.
+
+Frames: Bullet's world frame is the robot base frame (`panda_link0` at the origin); the
+table top is the plane z = `table_top_z`. The camera is the URDF link `camera_optical`
+(OpenCV: z forward, x right, y down); `capture()` renders it with an OpenGL view matrix
+(GL camera = OpenCV camera rotated pi about x) and returns depth in metres along the
+optical axis, linearised from the z-buffer, NaN where nothing was hit. Intrinsics come
+from the projection matrix: fy = P11 H / 2, fx = P00 W / 2, and the principal point at
+W/2 - 0.5, H/2 - 0.5 (TinyRenderer samples pixel centres; checked by the tests).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from flatten import robot_model
+from flatten.hal import Camera, Frame, Intrinsics
+
+from ._quiet import connect, p
+
+GL_T_CV = np.diag([1.0, -1.0, -1.0, 1.0])  # pose of the OpenCV camera frame in the GL one (self-inverse)
+
+
+@dataclass
+class SceneConfig:
+    timestep: float = 1.0 / 480.0  # arm physics step (the cloth steps at 1/240 s, every 2nd)
+    table_top_z: float = 0.0
+    table_x: tuple[float, float] = (0.15, 0.95)
+    table_y: tuple[float, float] = (-0.5, 0.5)
+    table_rgb: tuple[float, float, float] = (0.74, 0.73, 0.70)  # the SAPIEN table's grey
+    table_friction: float = 0.3  # ball on table
+    floor_z: float = -0.75
+    floor_rgb: tuple[float, float, float] = (0.30, 0.29, 0.28)
+    # TinyRenderer light: direction the light travels (like SAPIEN's key light) and shading
+    light_direction: tuple[float, float, float] = (0.45, 0.55, -0.62)
+    light_rgb: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    ambient: float = 0.45
+    diffuse: float = 0.55
+    specular: float = 0.05
+    shadows: bool = True
+    width: int = 720
+    height: int = 720
+    fovy_deg: float = 60.0
+    near: float = 0.02
+    far: float = 4.0
+    robot_urdf: str | None = None  # default: robot_model.panda_finger_urdf()
+    q_init: np.ndarray = field(default_factory=lambda: robot_model.Q_READY.copy())
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area-weighted vertex normals (unit; zero-area neighbourhoods get +z)."""
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces, np.int64)
+    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    n = np.zeros_like(v)
+    for k in range(3):
+        np.add.at(n, f[:, k], fn)
+    norm = np.linalg.norm(n, axis=1, keepdims=True)
+    return np.where(norm > 1e-12, n / np.where(norm > 1e-12, norm, 1.0), [0.0, 0.0, 1.0])
+
+
+class BulletScene:
+    """Owns the rigid-world client (DIRECT mode, no module-level state)."""
+
+    def __init__(self, config: SceneConfig | None = None) -> None:
+        self.config = cfg = config or SceneConfig()
+        self.client = c = connect()
+        c.setGravity(0, 0, -9.81)
+        c.setTimeStep(cfg.timestep)
+        c.setPhysicsEngineParameter(deterministicOverlappingPairs=1)
+        self.time = 0.0
+        self.table = self._add_table()
+        self._add_floor_and_pedestal()
+        self.urdf_path = Path(cfg.robot_urdf or robot_model.panda_finger_urdf())
+        self.robot = c.loadURDF(str(self.urdf_path), [0, 0, 0], [0, 0, 0, 1], useFixedBase=True,
+                                flags=p.URDF_USE_INERTIA_FROM_FILE)
+        self.links: dict[str, int] = {}
+        self.joints: list[int] = []
+        self.joint_names: list[str] = []
+        for j in range(c.getNumJoints(self.robot)):
+            info = c.getJointInfo(self.robot, j)
+            self.links[info[12].decode()] = j
+            if info[2] == p.JOINT_REVOLUTE:
+                self.joints.append(j)
+                self.joint_names.append(info[1].decode())
+        for j in range(-1, c.getNumJoints(self.robot)):
+            c.changeDynamics(self.robot, j, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0)
+        self.ball_link = self.links["finger_rod"]  # the only colliding finger part
+        self.tool_link = self.links[robot_model.TOOL_FRAME]
+        self.camera_link = self.links[robot_model.CAMERA_FRAME]
+        c.changeDynamics(self.robot, self.ball_link, lateralFriction=cfg.table_friction)
+        # torque control: switch off the default velocity motors once
+        c.setJointMotorControlArray(self.robot, self.joints, p.VELOCITY_CONTROL, forces=[0.0] * len(self.joints))
+        self.set_q(cfg.q_init)
+        self.cloth_body: int | None = None
+        aspect = cfg.width / cfg.height
+        self.projection = c.computeProjectionMatrixFOV(cfg.fovy_deg, aspect, cfg.near, cfg.far)
+
+    # --- construction ---------------------------------------------------------------
+    def _add_table(self) -> int:
+        cfg, c = self.config, self.client
+        x0, x1 = cfg.table_x
+        y0, y1 = cfg.table_y
+        half = [(x1 - x0) / 2, (y1 - y0) / 2, (cfg.table_top_z - cfg.floor_z) / 2]
+        centre = [(x0 + x1) / 2, (y0 + y1) / 2, (cfg.table_top_z + cfg.floor_z) / 2]
+        col = c.createCollisionShape(p.GEOM_BOX, halfExtents=half)
+        vis = c.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=list(cfg.table_rgb) + [1.0],
+                                  specularColor=[0.05, 0.05, 0.05])
+        table = c.createMultiBody(0, col, vis, centre)
+        c.changeDynamics(table, -1, lateralFriction=cfg.table_friction)
+        return table
+
+    def _add_floor_and_pedestal(self) -> None:
+        cfg, c = self.config, self.client
+        vis = c.createVisualShape(p.GEOM_BOX, halfExtents=[4, 4, 0.01], rgbaColor=list(cfg.floor_rgb) + [1.0])
+        c.createMultiBody(0, -1, vis, [0, 0, cfg.floor_z - 0.01])
+        h = (cfg.table_top_z - cfg.floor_z) / 2
+        vis = c.createVisualShape(p.GEOM_BOX, halfExtents=[0.12, 0.12, h], rgbaColor=[0.2, 0.2, 0.22, 1.0])
+        c.createMultiBody(0, -1, vis, [-0.02, 0, cfg.table_top_z - h])
+
+    # --- state ------------------------------------------------------------------------
+    @property
+    def timestep(self) -> float:
+        return self.config.timestep
+
+    @property
+    def table_top_z(self) -> float:
+        return self.config.table_top_z
+
+    def q(self) -> np.ndarray:
+        return np.array([s[0] for s in self.client.getJointStates(self.robot, self.joints)])
+
+    def qd(self) -> np.ndarray:
+        return np.array([s[1] for s in self.client.getJointStates(self.robot, self.joints)])
+
+    def set_q(self, q, qd=None) -> None:
+        qd = np.zeros(len(self.joints)) if qd is None else qd
+        for j, a, v in zip(self.joints, q, qd):
+            self.client.resetJointState(self.robot, j, float(a), float(v))
+
+    def apply_torque(self, tau: np.ndarray) -> None:
+        self.client.setJointMotorControlArray(self.robot, self.joints, p.TORQUE_CONTROL,
+                                              forces=[float(t) for t in tau])
+
+    def step(self) -> None:
+        self.client.stepSimulation()
+        self.time += self.config.timestep
+
+    def link_pose(self, link: int) -> np.ndarray:
+        s = self.client.getLinkState(self.robot, link, computeForwardKinematics=1)
+        T = np.eye(4)
+        T[:3, :3] = np.reshape(self.client.getMatrixFromQuaternion(s[5]), (3, 3))
+        T[:3, 3] = s[4]
+        return T
+
+    def ball_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Ball centre (the tool frame) position and linear velocity, world = base frame."""
+        s = self.client.getLinkState(self.robot, self.tool_link, computeLinkVelocity=1, computeForwardKinematics=1)
+        return np.asarray(s[4], float), np.asarray(s[6], float)
+
+    def contact_force(self) -> float:
+        """Upward force (N) of the table on the finger ball in the last step."""
+        total = 0.0
+        for cp in self.client.getContactPoints(self.robot, self.table, self.ball_link, -1):
+            total += cp[9] * cp[7][2]  # normal force along the normal on the table (B -> A)
+        return float(total)
+
+    # --- rendering ----------------------------------------------------------------------
+    def intrinsics(self) -> Intrinsics:
+        cfg = self.config
+        P = np.reshape(self.projection, (4, 4)).T  # column-major -> row-major
+        return Intrinsics(cfg.width, cfg.height, float(P[0, 0] * cfg.width / 2), float(P[1, 1] * cfg.height / 2),
+                          cfg.width / 2 - 0.5, cfg.height / 2 - 0.5)
+
+    def base_T_cam(self) -> np.ndarray:
+        return self.link_pose(self.camera_link)
+
+    def set_cloth_mesh(self, vertices: np.ndarray, faces: np.ndarray, rgb) -> int:
+        """Replace the cloth's visual proxy: both sides, smooth vertex normals. Returns the
+        body id (the segmentation buffer's id for cloth pixels)."""
+        c = self.client
+        v = np.asarray(vertices, float)
+        f = np.asarray(faces, np.int64)
+        n = vertex_normals(v, f)
+        nv = len(v)
+        verts = np.concatenate([v, v])
+        normals = np.concatenate([n, -n])
+        tris = np.concatenate([f, f[:, ::-1] + nv]).ravel()
+        if self.cloth_body is not None:
+            c.removeBody(self.cloth_body)
+        vis = c.createVisualShape(p.GEOM_MESH, vertices=verts.tolist(), indices=tris.astype(int).tolist(),
+                                  normals=normals.tolist(), rgbaColor=list(rgb) + [1.0],
+                                  specularColor=[0.02, 0.02, 0.02])
+        self.cloth_body = c.createMultiBody(0, -1, vis, [0, 0, 0])
+        return self.cloth_body
+
+    def capture(self) -> tuple[Frame, np.ndarray]:
+        """Render the eye-in-hand camera: the Frame and the segmentation buffer (body ids)."""
+        cfg, c = self.config, self.client
+        base_T_cam = self.base_T_cam()
+        view = np.linalg.inv(base_T_cam @ GL_T_CV)  # GL camera frame from the world
+        light = -np.asarray(cfg.light_direction, float)
+        light /= np.linalg.norm(light)
+        _, _, rgba, zbuf, seg = c.getCameraImage(
+            cfg.width, cfg.height, viewMatrix=view.T.ravel().tolist(), projectionMatrix=self.projection,
+            lightDirection=(light * 2.0).tolist(), lightColor=list(cfg.light_rgb), lightDistance=2.0,
+            shadow=int(cfg.shadows), lightAmbientCoeff=cfg.ambient, lightDiffuseCoeff=cfg.diffuse,
+            lightSpecularCoeff=cfg.specular, renderer=p.ER_TINY_RENDERER)
+        rgb = np.ascontiguousarray(np.reshape(rgba, (cfg.height, cfg.width, 4))[..., :3], dtype=np.uint8)
+        zb = np.reshape(zbuf, (cfg.height, cfg.width)).astype(np.float64)
+        seg = np.reshape(seg, (cfg.height, cfg.width)).astype(np.int32)
+        near, far = cfg.near, cfg.far
+        depth = far * near / (far - (far - near) * zb)
+        depth = np.where((zb < 1.0) & (seg >= 0), depth, np.nan).astype(np.float32)
+        return Frame(rgb, depth, self.intrinsics(), base_T_cam, self.time), seg
+
+    def close(self) -> None:
+        try:
+            self.client.disconnect()
+        except p.error:  # already disconnected
+            pass
+
+
+class BulletCamera(Camera):
+    """`flatten.hal.Camera` over the scene's eye-in-hand camera; `before_capture` (pushing
+    the cloth into the visual proxy) runs before each render."""
+
+    def __init__(self, scene: BulletScene, before_capture=None) -> None:
+        self.scene = scene
+        self.before_capture = before_capture
+        self.last_segmentation: np.ndarray | None = None
+
+    def capture(self) -> Frame:
+        if self.before_capture is not None:
+            self.before_capture()
+        frame, self.last_segmentation = self.scene.capture()
+        return frame

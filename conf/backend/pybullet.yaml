@@ -1,0 +1,38 @@
+# PyBullet 3.2.7 (DIRECT mode, TinyRenderer on the CPU): the arm and camera in one world,
+# Bullet's mass-spring cloth in a deformable one, coupled by the pinch rule.
+name: pybullet
+cloth_center_xy: [0.5, 0.0]  # where the flat cloth lies, robot base frame (m)
+cloth_rgb: [0.1, 0.25, 0.85]
+cloth_every: 2               # arm physics steps (1/480 s) per cloth step (cloth.dt)
+visual_lift_m: 0.001         # the rendered cloth sits this far above the soft body's nodes
+cloth:                       # backends/pybullet/cloth.py BulletClothParams
+  size_m: 0.35
+  resolution: 25             # SAPIEN's cloth is 40x40; Bullet's cloth-table contact costs ~2.5x per
+                             # node more here, 25x25 keeps a paper trial near 4 min on one core
+  mass_kg: 0.1
+  spring_elastic_stiffness: 40.0   # checked stable at dt 1/240; stiffer exploded
+  spring_bending_stiffness: 0.2    # 2.0 sprang a folded-over flap back open within 0.6 s
+  spring_damping_stiffness: 0.1
+  friction: 0.8              # cloth on table
+  collision_margin: 0.003
+  use_face_contact: true
+  use_self_collision: false
+  dt: 0.004166666666666667   # 1/240 s (1/120 exploded)
+  settle_s: 0.3              # cloth keeps stepping this long after the finger lets go
+  pinch_gap: 0.002           # ball bottom this close to the table pinches the cloth under it
+  pinch_radius: 0.02
+crumple:                     # how the simulated operator moves the cloth (step 3)
+  grasp_radius_m: 0.012
+  drop_height_m: 0.02
+scene:                       # backends/pybullet/scene.py SceneConfig
+  width: 720
+  height: 720
+  fovy_deg: 60.0
+  shadows: true
+arm:                         # backends/pybullet/arm.py ArmConfig
+  observe_height: 0.45
+  move_speed: 0.25
+press:                       # backends/pybullet/arm.py PressDragConfig
+  press_force: 4.0
+  drag_speed: 0.05
+  touch_speed: 0.004

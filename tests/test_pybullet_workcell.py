@@ -1,0 +1,245 @@
+"""The PyBullet workcell as the procedure uses it: arm + Bullet cloth + camera, end to end
+(the physical checks of tests/test_sapien_workcell.py, for backend=pybullet)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import REPO
+from hydra import compose, initialize_config_dir
+
+from backends.registry import check_backend_config, make_workcell
+from flatten import robot_model
+from flatten.cli import UsageError
+from flatten.config import CONF_DIR, TrialSpec
+from flatten.geometry import (
+    depth_at,
+    direction_to_base,
+    invert,
+    pixel_to_base,
+    transform,
+)
+from flatten.metrics import coverage
+from flatten.operators import CrumpleStyle, PickLiftDrop
+from flatten.policies import make_policy
+from flatten.procedure import ProtocolParams, run_trial
+from flatten.run import run_job
+from flatten.segmentation import SegmentParams, segment_cloth
+
+STYLE = CrumpleStyle(name="test", picks=(1, 1))
+
+
+def compose_config(*overrides: str):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose("config", overrides=["backend=pybullet", "protocol=quick", *overrides])
+
+
+@pytest.fixture(scope="module")
+def cell():
+    spec = TrialSpec.from_config(compose_config())
+    with make_workcell("pybullet", spec.backend_config, STYLE) as workcell:
+        yield workcell
+
+
+def top_area(cell) -> float:
+    return cell.cloth.coverage_area()
+
+
+def test_config_errors_name_the_key():
+    values = TrialSpec.from_config(compose_config()).backend_config
+    check_backend_config("pybullet", values)
+    for change, message in [
+        ({"cloth": {"resolution": 0}}, "backend.cloth.resolution must be >= 2"),
+        ({"cloth": {"nope": 1}}, "unknown key backend.cloth.nope"),
+        ({"cloth": {"dt": 0.01}}, "backend.cloth.dt must be <= 1/200 s"),
+        ({"scene": {"nope": 1}}, "unknown key backend.scene.nope"),
+        ({"cloth_every": 0}, "backend.cloth_every must be an integer >= 1"),
+    ]:
+        with pytest.raises(UsageError, match=message.replace(".", r"\.")) as err:
+            check_backend_config("pybullet", values | change)
+        assert "\n" not in str(err.value)
+
+
+def test_pixel_to_base_chain_within_3_mm(cell):
+    cell.make_flat()
+    frame = cell.observe()
+    base_T_cam = cell.arm.tool_pose() @ cell.tool_T_cam  # the chain of the paper
+    np.testing.assert_allclose(base_T_cam, frame.base_T_cam, atol=1e-6)
+    vertices = cell.ground_truth()["vertices"] + [0.0, 0.0, cell.config.visual_lift_m]  # the drawn surface
+    rng = np.random.default_rng(0)
+    errors_plane, errors_depth = [], []
+    for i in rng.choice(len(vertices), 25, replace=False):
+        true_point = vertices[i]
+        pixel = frame.intrinsics.project(transform(invert(base_T_cam), true_point[None]))[0]
+        on_plane = pixel_to_base(tuple(pixel), frame.intrinsics, base_T_cam, cell.table_z)
+        with_depth = pixel_to_base(tuple(pixel), frame.intrinsics, base_T_cam, cell.table_z,
+                                   depth_at(frame.depth, tuple(pixel), window=0))
+        errors_plane.append(np.linalg.norm((on_plane - true_point)[:2]))
+        errors_depth.append(np.linalg.norm(with_depth - true_point))
+    print(f"pixel->base error: table plane max {1e3 * max(errors_plane):.2f} mm, "
+          f"depth max {1e3 * max(errors_depth):.2f} mm")
+    assert max(errors_plane) < 0.003
+    assert max(errors_depth) < 0.003
+
+
+def test_segmentation_matches_the_exact_mask(cell):
+    cell.make_flat()
+    frame = cell.observe()
+    exact = cell.ground_truth()["mask"]
+    mask = segment_cloth(frame.rgb)
+    iou = (mask & exact).sum() / (mask | exact).sum()
+    print(f"flat cloth: segmentation IoU {iou:.4f}, coverage {coverage(mask):.3f}")
+    assert iou > 0.98
+    # the cloth is 0.35 m square, the view 2 * 0.45 tan(30 deg) = 0.52 m wide
+    assert abs(exact.mean() - (0.35 / (2 * 0.45 * np.tan(np.pi / 6))) ** 2) < 0.02
+
+
+def test_drag_stretches_locally_and_the_ball_does_not_sink(cell):
+    cell.make_flat()
+    cell.observe()
+    d = 0.08
+    x0 = cell.cloth.positions()
+    # Near the edge, dragged inwards (as in the SAPIEN test): it must crease, not slide whole.
+    start = np.array([0.5 - 0.13, 0.03, 0.0])
+    under = np.linalg.norm(x0[:, :2] - start[:2], axis=1) < 0.006
+    assert under.any()
+    direction = np.array([1.0, 0.0, 0.0])
+    sink = []
+
+    def watch(t, ball, velocity):
+        x = cell.cloth.positions()
+        near = (np.linalg.norm(x[:, :2] - ball[:2], axis=1) < 0.5 * robot_model.BALL_RADIUS) & (x[:, 2] < ball[2])
+        if near.any():
+            sink.append(x[near, 2].max() + cell.config.cloth.thickness / 2 - (ball[2] - robot_model.BALL_RADIUS))
+
+    cell.arm.add_step_hook(watch, every=cell.config.cloth_every)
+    try:
+        result = cell.arm.press_drag(start, direction, d)
+    finally:
+        cell.arm.remove_step_hook(watch)
+    assert result.completed, result.message
+    x1 = cell.cloth.positions()
+    moved = (x1[under] - x0[under])[:, :2] @ direction[:2]
+    centroid = np.linalg.norm((x1.mean(axis=0) - x0.mean(axis=0))[:2])
+    print(f"drag d={d}: nodes under the finger moved {moved.min():.4f}..{moved.max():.4f} m, "
+          f"centroid {centroid:.4f} m, deepest sink {1e3 * max(sink):.2f} mm, peak force "
+          f"{result.max_normal_force:.1f} N")
+    assert moved.min() >= 0.8 * d
+    assert centroid <= 0.4 * d
+    assert max(sink) <= 0.005
+    assert cell.health() is None
+
+
+def test_unfolding_a_folded_corner_raises_coverage(cell):
+    cell.make_flat()
+    flat = top_area(cell)
+    cell.pick_lift_drop(PickLiftDrop(grasp=(0.0, 0.0), lift_m=0.06, carry_xy=(0.12, 0.12)))
+    folded = top_area(cell)
+    assert cell.health() is None
+    assert folded < 0.93 * flat
+    frame = cell.observe()
+    before = coverage(segment_cloth(frame.rgb))
+    # Press on the folded-over flap and drag it back out towards where the corner was.
+    corner = cell.cloth.positions()[0]
+    start = corner[:2] - 0.015 * np.array([1.0, 1.0]) / np.sqrt(2)
+    cell.arm.press_drag(np.r_[start, 0.0], np.array([-1.0, -1.0, 0.0]) / np.sqrt(2), 0.12)
+    after_area = top_area(cell)
+    after = coverage(segment_cloth(cell.observe().rgb))
+    print(f"corner fold: area flat {flat:.4f}, folded {folded:.4f}, after the drag {after_area:.4f} m^2; "
+          f"image coverage {before:.3f} -> {after:.3f}")
+    assert after_area > folded + 0.3 * (flat - folded)
+    assert after > before
+
+
+def test_a_blown_up_cloth_ends_the_trial_with_a_reason(cell):
+    cell.make_flat()
+    original = cell.make_wrinkles
+
+    def explode(rng):
+        x = cell.cloth.positions()
+        x[5] = np.nan
+        cell.cloth.set_positions(x)
+
+    cell.make_wrinkles = explode
+    try:
+        result = run_trial(cell, make_policy("random"), ProtocolParams(max_steps=2), SegmentParams(),
+                           np.random.default_rng(0))
+    finally:
+        cell.make_wrinkles = original
+    assert result.stop_reason.startswith("sim_unstable: ")
+    assert "NaN" in result.stop_reason
+    assert result.steps == 0 and not result.success
+    cell.make_flat()
+    assert cell.health() is None
+    # a cloth flung far away is caught too
+    x = cell.cloth.positions()
+    x[7] += [3.0, 0.0, 0.0]
+    cell.cloth.set_positions(x)
+    assert "blew up" in cell.health() or "over-stretched" in cell.health()
+    cell.make_flat()
+
+
+def test_direction_to_base_matches_the_camera(cell):
+    frame = cell.observe()
+    # Image "up" (-v) is +x in the base frame at the observe pose.
+    d = direction_to_base((360.0, 360.0), (0.0, -1.0), frame.intrinsics, frame.base_T_cam, cell.table_z)
+    np.testing.assert_allclose(d, [1.0, 0.0, 0.0], atol=1e-3)
+
+
+def _check_record(saved, record, method, tmp_path):
+    assert saved["method"] == method and saved["backend"] == "pybullet"
+    for key in ("full_coverage", "initial_coverage", "coverage", "steps", "success", "stop_reason",
+                "wall_time_s", "actions", "seed", "operator", "trial"):
+        assert key in saved
+    assert saved["stop_reason"] in ("flat", "max_steps"), saved["stop_reason"]
+    assert len(saved["coverage"]) == saved["steps"] + 1
+    assert saved["initial_coverage"] < saved["full_coverage"]
+    for action in saved["actions"]:
+        assert len(action["pixel"]) == 2 and len(action["start_base"]) == 3
+    assert (tmp_path / "steps.png").is_file()
+    assert record["steps"] == saved["steps"]
+
+
+@pytest.mark.parametrize("method", ["proposed", pytest.param("random", marks=pytest.mark.slow),
+                                    pytest.param("heuristic", marks=pytest.mark.slow)])
+def test_quick_trial_end_to_end(method, tmp_path):
+    cfg = compose_config(f"method={method}", "operator=gentle", "trial=1")
+    record = run_job(cfg, tmp_path)
+    saved = json.loads((tmp_path / "results.json").read_text())
+    print(f"{method}: {saved['steps']} steps, {saved['stop_reason']}, R {saved['relative_coverage']}, "
+          f"{saved['wall_time_s']:.1f} s")
+    _check_record(saved, record, method, tmp_path)
+
+
+@pytest.mark.slow
+def test_same_trial_twice_gives_the_same_results(tmp_path):
+    # two moves of the operator and one drag: every simulator path, half the time of 3 steps
+    cfg = compose_config("method=random", "operator=moderate", "trial=2", "protocol.max_steps=1")
+    a = run_job(cfg, tmp_path / "a")
+    b = run_job(cfg, tmp_path / "b")
+    for record in (a, b):
+        record.pop("wall_time_s")
+        if isinstance(record.get("recording"), dict):
+            record["recording"].pop("seconds", None)  # the recorder's wall time
+    assert a["coverage"] and a == b
+
+
+def test_cli_runs_a_quick_trial(tmp_path):
+    done = subprocess.run(
+        [sys.executable, "-m", "flatten.run", "backend=pybullet", "protocol=quick", "protocol.max_steps=1",
+         "method=heuristic", "operator=gentle", "trial=0", f"hydra.run.dir={tmp_path / 'run'}"],
+        check=False, cwd=tmp_path, capture_output=True, text=True, timeout=600,
+        env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)})
+    assert done.returncode == 0, done.stderr[-2000:]
+    summary = json.loads(done.stdout.strip().splitlines()[-1])
+    assert summary["backend"] == "pybullet" and (tmp_path / "run" / "results.json").is_file()
+    done = subprocess.run([sys.executable, "-m", "flatten.run", "backend=pybullet", "backend.cloth.friction=-1"],
+                          check=False, cwd=tmp_path, capture_output=True, text=True, timeout=120,
+                          env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)})
+    assert done.returncode == 2
+    assert "backend.cloth.friction must be >= 0" in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
