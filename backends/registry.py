@@ -9,7 +9,7 @@ from flatten.cli import UsageError
 from flatten.hal import Workcell
 from flatten.operators import CrumpleStyle
 
-BACKENDS = ("sapien",)
+BACKENDS = ("sapien", "pybullet", "real")
 
 
 def check_backend(name: str) -> None:
@@ -24,6 +24,14 @@ def check_backend_config(name: str, values: dict[str, Any]) -> None:
         from backends.sapien.workcell import SapienConfig
 
         SapienConfig.from_dict(values)
+    elif name == "pybullet":
+        from backends.pybullet.workcell import PyBulletConfig
+
+        PyBulletConfig.from_dict(values)
+    elif name == "real":
+        from backends.real.config import RealConfig
+
+        RealConfig.from_dict(values)
 
 
 def bench_backend(name: str, values: dict[str, Any], seconds: float = 2.0) -> list[dict[str, Any]]:
@@ -33,7 +41,11 @@ def bench_backend(name: str, values: dict[str, Any], seconds: float = 2.0) -> li
         from backends.sapien.bench import bench_sapien
 
         return bench_sapien(values, seconds)
-    raise AssertionError(name)
+    if name == "pybullet":
+        from backends.pybullet.bench import bench_pybullet
+
+        return bench_pybullet(values, seconds)
+    raise UsageError(f"backend {name!r} has no simulation to benchmark; choose sapien or pybullet")
 
 
 def make_workcell(name: str, values: dict[str, Any], operator: CrumpleStyle) -> Workcell:
@@ -42,4 +54,12 @@ def make_workcell(name: str, values: dict[str, Any], operator: CrumpleStyle) -> 
         from backends.sapien.workcell import make_sapien_workcell
 
         return make_sapien_workcell(values, operator)
+    if name == "pybullet":
+        from backends.pybullet.workcell import make_pybullet_workcell
+
+        return make_pybullet_workcell(values, operator)
+    if name == "real":
+        from backends.real.workcell import make_real_workcell
+
+        return make_real_workcell(values, operator)
     raise AssertionError(name)  # check_backend covers every name
