@@ -11,12 +11,22 @@ trial: 0
 seed: null            # null: derived from the operator's name and the trial number
 strip: true           # write steps.png, the decision image of every step
 calibration: ground_truth   # or file:PATH/hand_eye.yaml from python -m flatten.calibrate
+resume: true          # in a sweep, skip a job whose results.json is complete for the same config
+
+record:               # recordings of every trial, beside results.json (flatten/record/)
+  rerun: true         # trial.rrd for the Rerun viewer
+  mcap: true          # trial.mcap, foxglove.* schemas (Foxglove), the source of flatten.export
+  rerun_connect: null # also stream to a running viewer: host:port, a rerun+http:// URL, or true
+  jpeg_quality: 90    # of the camera and overlay images in both files
+  depth: false        # also record the depth image (16-bit mm, ~1 MB per capture)
+  mesh: true          # the cloth mesh, where the backend has it (simulation)
 
 hydra:
   run:
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}_${backend.name}_${method.name}_${operator.name}_t${trial}
   sweep:
-    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
-    subdir: ${backend.name}/${method.name}/${operator.name}/trial_${trial}
+    # One fixed tree, so that running the same sweep again resumes it (resume: true).
+    dir: multirun
+    subdir: ${protocol.name}/${backend.name}/${method.name}/${operator.name}/trial_${trial}
   job:
     chdir: false

@@ -1,8 +1,10 @@
 """`python -m flatten.run [backend=sapien] [method=proposed] [operator=moderate] [protocol=paper] [trial=0]`
 
 One flattening trial per job (Hydra; `-m` sweeps, e.g. `-m method=proposed,random trial=0,1,2`,
-`hydra/launcher=joblib` runs the jobs on all cores). Each job writes `results.json` and
-`steps.png` into its output directory.
+`hydra/launcher=joblib` runs the jobs on all cores). Each job writes `results.json`,
+`steps.png` and its recordings (`trial.mcap`, `trial.rrd`; the `record:` section) into its
+output directory. A job whose directory already holds a complete `results.json` for the
+same config (less the volatile keys) is skipped (`resume=false` redoes it).
 """
 
 from __future__ import annotations
@@ -24,10 +26,15 @@ from backends.registry import check_backend_config, make_workcell
 from flatten.cli import UsageError, fail
 from flatten.config import CONF_DIR, GROUPS, TrialSpec, check_choice
 from flatten.hal import BackendError, Frame
-from flatten.overlay import draw_overlay
 from flatten.perception import NoClothError
 from flatten.policies import Action, make_policy
 from flatten.procedure import StepRecord, run_trial
+from flatten.record import Observers, RecordConfig, Recorder
+from flatten.record.recorder import overlay_for
+
+# Keys of the config that do not change a trial's outcome: a finished trial is not redone
+# when only these differ.
+VOLATILE_KEYS = ("record", "strip", "resume")
 
 
 class StepStrip:
@@ -42,7 +49,7 @@ class StepStrip:
             self._add(frame.rgb, f"{stage}")
 
     def on_action(self, step: int, decided_on: Frame, action: Action, record: StepRecord) -> None:
-        self._add(draw_overlay(decided_on.rgb, action), f"step {step}  R={record.relative_coverage:.3f}")
+        self._add(overlay_for(decided_on.rgb, action), f"step {step}  R={record.relative_coverage:.3f}")
 
     def _add(self, rgb: np.ndarray, label: str) -> None:
         tile = cv2.resize(rgb, (self.tile, self.tile), interpolation=cv2.INTER_AREA)
@@ -64,21 +71,38 @@ def write_json_atomic(path: Path, data: dict[str, Any]) -> None:
 
 def run_job(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
     spec = TrialSpec.from_config(cfg)
+    record_cfg = RecordConfig.from_config(OmegaConf.to_container(cfg.get("record"), resolve=True)
+                                          if cfg.get("record") is not None else None)
     policy = make_policy(spec.method, **spec.policy_params())
     strip = StepStrip()
+    resolved = OmegaConf.to_container(cfg, resolve=True)
+    identity = {
+        "backend": spec.backend, "method": spec.method, "operator": spec.operator.name,
+        "protocol": cfg.protocol.name, "trial": spec.trial, "seed": spec.seed,
+    }
     with make_workcell(spec.backend, spec.backend_config, spec.operator) as cell:
         measured = spec.tool_T_cam()
         if measured is not None:
             cell.tool_T_cam = measured
-        result = run_trial(cell, policy, spec.protocol, spec.segment, np.random.default_rng(spec.seed), strip)
-    record = {
-        "backend": spec.backend, "method": spec.method, "operator": spec.operator.name,
-        "protocol": cfg.protocol.name, "trial": spec.trial, "seed": spec.seed,
-    } | result.as_dict() | {
-        "host": socket.gethostname(),
-        "config": OmegaConf.to_container(cfg, resolve=True),
-        "complete": True,
-    }
+        recorder = Recorder(out_dir, record_cfg, workcell=cell, meta=identity, resolved_config=resolved,
+                            drag_distance_m=spec.protocol.drag_distance_m)
+        try:
+            result = run_trial(cell, policy, spec.protocol, spec.segment, np.random.default_rng(spec.seed),
+                               Observers(strip, recorder))
+        except BaseException as err:
+            try:  # finish the files with what there is; the trial's own error is what counts
+                recorder.close(error=f"{type(err).__name__}: {err}")
+            except Exception:
+                pass
+            raise
+        record = identity | result.as_dict() | {
+            "host": socket.gethostname(),
+            "config": resolved,
+            "complete": True,
+        }
+        recorder.close(record)
+    if recorder.enabled:  # (its time is in trial.mcap's metadata "recording": results stay reproducible)
+        record["recording"] = sorted(p.name for p in recorder.paths.values())
     out_dir.mkdir(parents=True, exist_ok=True)
     if cfg.get("strip", True) and strip.tiles:
         cv2.imwrite(str(out_dir / "steps.png"), strip.image()[..., ::-1])
@@ -86,9 +110,41 @@ def run_job(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
     return record
 
 
+def comparable_config(config: Any) -> Any:
+    """The config less its volatile keys (what decides whether a stored trial is the same)."""
+    if isinstance(config, DictConfig):
+        config = OmegaConf.to_container(config, resolve=True)
+    if not isinstance(config, dict):
+        return config
+    return {k: v for k, v in config.items() if k not in VOLATILE_KEYS}
+
+
+def finished_record(out_dir: Path, cfg: DictConfig) -> dict[str, Any] | None:
+    """The stored results.json of `out_dir` when it is complete and was made with the same
+    config (less the volatile keys); None when the trial has to be (re)done."""
+    path = out_dir / "results.json"
+    try:
+        stored = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None  # none yet, or half-written
+    if not isinstance(stored, dict) or stored.get("complete") is not True:
+        return None
+    if comparable_config(stored.get("config")) != comparable_config(cfg):
+        return None
+    return stored
+
+
 @hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
 def app(cfg: DictConfig) -> None:
     out_dir = Path(HydraConfig.get().runtime.output_dir)
+    if cfg.get("resume", True):
+        done = finished_record(out_dir, cfg)
+        if done is not None:
+            print(json.dumps({k: done.get(k) for k in ("backend", "method", "operator", "trial", "steps", "success",
+                                                       "stop_reason")} | {"skipped": "complete",
+                                                                          "results": str(out_dir / "results.json")}),
+                  flush=True)
+            return
     try:
         record = run_job(cfg, out_dir)
     except (UsageError, NoClothError) as err:
@@ -111,6 +167,10 @@ def prevalidate(argv: list[str]) -> None:
     multirun = any(a in ("-m", "--multirun") for a in argv)
     for arg in overrides:
         key, _, value = arg.partition("=")
+        if key == "hydra/launcher":
+            check_launcher(value)
+    for arg in overrides:
+        key, _, value = arg.partition("=")
         if key.lstrip("+~") in GROUPS:
             for choice in value.split(",") if multirun else [value]:
                 check_choice(key.lstrip("+~"), choice)
@@ -127,6 +187,39 @@ def prevalidate(argv: list[str]) -> None:
             raise UsageError(" ".join(lines[:2])[:300]) from None
     spec = TrialSpec.from_config(cfg)
     check_backend_config(spec.backend, spec.backend_config)
+    check_run_keys(cfg)
+
+
+# Launchers that come with an extra of their own (pyproject.toml), and the module each needs.
+LAUNCHER_EXTRAS = {"slurm": ("slurm", "hydra_plugins.hydra_submitit_launcher"),
+                   "submitit_slurm": ("slurm", "hydra_plugins.hydra_submitit_launcher"),
+                   "submitit_local": ("slurm", "hydra_plugins.hydra_submitit_launcher"),
+                   "ray_cluster": ("ray", "hydra_plugins.hydra_ray_launcher"),
+                   "ray": ("ray", "hydra_plugins.hydra_ray_launcher")}
+
+
+def check_launcher(name: str) -> None:
+    """A launcher whose plugin is not installed: say which extra brings it."""
+    if name not in LAUNCHER_EXTRAS:
+        return
+    import importlib.util
+
+    extra, module = LAUNCHER_EXTRAS[name]
+    try:
+        found = importlib.util.find_spec(module) is not None
+    except ModuleNotFoundError:
+        found = False
+    if not found:
+        raise UsageError(f"hydra/launcher={name} needs its plugin: pip install -e '.[{extra}]'")
+
+
+def check_run_keys(cfg: DictConfig) -> None:
+    """The keys of this entry point beside the trial's own: record.*, resume."""
+    record = cfg.get("record")
+    RecordConfig.from_config(OmegaConf.to_container(record, resolve=True) if record is not None else None)
+    resume = cfg.get("resume", True)
+    if not isinstance(resume, bool):
+        raise UsageError(f"resume must be true or false, got {resume!r}")
 
 
 def main() -> None:

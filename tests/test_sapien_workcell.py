@@ -221,4 +221,5 @@ def test_multirun_on_both_cores_with_joblib(tmp_path):
     )
     assert done.returncode == 0, done.stderr[-2000:]
     found = sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("results.json"))
-    assert found == ["sapien/heuristic/moderate/trial_0/results.json", "sapien/random/moderate/trial_0/results.json"]
+    assert found == ["quick/sapien/heuristic/moderate/trial_0/results.json",
+                     "quick/sapien/random/moderate/trial_0/results.json"]

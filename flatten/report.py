@@ -1,0 +1,336 @@
+"""`python -m flatten.report DIR... [out=DIR]`: the paper's comparison over a sweep.
+
+Reads every `results.json` under the DIRs and writes, into `out` (default: the first DIR):
+
+- `report.md` and `report.csv`: per method (then per operator, then per method and
+  operator) the number of easy and hard tasks, the average steps on each, the average and
+  standard deviation of the steps, the success rate and the mean final R. Easy and hard are
+  the paper's split: 2-means on the initial relative coverage R0 of all trials read
+  (`flatten.metrics.classify_difficulty`), so one task has the same label for every method.
+- `steps_histogram.png`: how many steps each method needed (trials that never got flat in
+  their own bar), and `coverage_per_step.png`: the mean R after each step with its spread
+  (a trial that stopped keeps its last R).
+
+Trials stopped by an unstable simulation (`stop_reason` sim_unstable: ...) say nothing
+about the method: they are counted as `excluded` and left out of every figure. A file that
+cannot be read, is not a complete trial, or lacks a field is named in a warning and left
+out; the exit code is then 2 (after writing the report from the rest). No results at all:
+one line, exit 2.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from flatten.cli import UsageError, fail, parse_overrides
+from flatten.metrics import FLAT_THRESHOLD, classify_difficulty
+
+USAGE = "usage: python -m flatten.report DIR... [out=DIR]"
+REQUIRED = ("method", "operator", "trial", "steps", "success", "stop_reason", "relative_coverage")
+CSV_COLUMNS = ("group", "method", "operator", "trials", "easy", "hard", "easy_steps_mean", "easy_steps_std",
+               "hard_steps_mean", "hard_steps_std", "steps_mean", "steps_std", "success_rate", "final_R_mean",
+               "excluded")
+
+
+@dataclass
+class Trial:
+    path: Path
+    method: str
+    operator: str
+    trial: int
+    steps: int
+    success: bool
+    stop_reason: str
+    relative_coverage: list[float]
+    difficulty: str = ""
+
+    @property
+    def initial_R(self) -> float:
+        return self.relative_coverage[0]
+
+    @property
+    def final_R(self) -> float:
+        return self.relative_coverage[-1]
+
+    @property
+    def excluded(self) -> bool:
+        return self.stop_reason.startswith("sim_unstable")
+
+
+def load_trial(path: Path) -> Trial:
+    """One results.json; ValueError naming what is wrong."""
+    try:
+        data = json.loads(path.read_text())
+    except OSError as err:
+        raise ValueError(f"cannot read it ({err.strerror or err})") from None
+    except ValueError as err:
+        raise ValueError(f"not valid JSON ({err})") from None
+    if not isinstance(data, dict):
+        raise ValueError("not a JSON object")
+    if data.get("complete") is not True:
+        raise ValueError("not a complete trial (no \"complete\": true)")
+    missing = [k for k in REQUIRED if k not in data]
+    if missing:
+        raise ValueError(f"missing {', '.join(missing)}")
+    rc = data["relative_coverage"]
+    if not isinstance(rc, list) or not rc or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in rc):
+        raise ValueError("relative_coverage is not a non-empty list of numbers")
+    steps = data["steps"]
+    if not isinstance(steps, int) or isinstance(steps, bool) or steps < 0:
+        raise ValueError(f"steps is not a non-negative integer ({steps!r})")
+    return Trial(path=path, method=str(data["method"]), operator=str(data["operator"]), trial=int(data["trial"]),
+                 steps=steps, success=bool(data["success"]), stop_reason=str(data["stop_reason"]),
+                 relative_coverage=[float(x) for x in rc])
+
+
+def find_results(dirs: Sequence[Path]) -> list[Path]:
+    paths: list[Path] = []
+    for d in dirs:
+        if d.is_file():
+            paths.append(d)
+        else:
+            paths += sorted(d.rglob("results.json"))
+    return paths
+
+
+def load_all(dirs: Sequence[Path], warn=None) -> tuple[list[Trial], list[tuple[Path, str]]]:
+    trials, bad = [], []
+    for path in find_results(dirs):
+        try:
+            trials.append(load_trial(path))
+        except ValueError as err:
+            bad.append((path, str(err)))
+            if warn is not None:
+                warn(f"warning: {path}: {err}; left out")
+    return trials, bad
+
+
+def label_difficulty(trials: list[Trial]) -> float | None:
+    """Sets each kept trial's `difficulty`; returns the R0 cut (easy: R0 >= cut), or None
+    when every trial is in one cluster."""
+    kept = [t for t in trials if not t.excluded]
+    if not kept:
+        return None
+    for t, label in zip(kept, classify_difficulty([t.initial_R for t in kept])):
+        t.difficulty = label
+    easy = [t.initial_R for t in kept if t.difficulty == "easy"]
+    hard = [t.initial_R for t in kept if t.difficulty == "hard"]
+    return (max(hard) + min(easy)) / 2 if easy and hard else None
+
+
+def _mean(xs: Sequence[float]) -> float | None:
+    return float(np.mean(xs)) if len(xs) else None
+
+
+def _std(xs: Sequence[float]) -> float | None:
+    """Sample standard deviation (n - 1); None below two values."""
+    return float(np.std(xs, ddof=1)) if len(xs) >= 2 else None
+
+
+def summarize(trials: list[Trial]) -> dict[str, Any]:
+    kept = [t for t in trials if not t.excluded]
+    easy = [t.steps for t in kept if t.difficulty == "easy"]
+    hard = [t.steps for t in kept if t.difficulty == "hard"]
+    steps = [t.steps for t in kept]
+    return {
+        "trials": len(kept), "easy": len(easy), "hard": len(hard),
+        "easy_steps_mean": _mean(easy), "easy_steps_std": _std(easy),
+        "hard_steps_mean": _mean(hard), "hard_steps_std": _std(hard),
+        "steps_mean": _mean(steps), "steps_std": _std(steps),
+        "success_rate": _mean([float(t.success) for t in kept]),
+        "final_R_mean": _mean([t.final_R for t in kept]),
+        "excluded": len(trials) - len(kept),
+    }
+
+
+def table(trials: list[Trial]) -> list[dict[str, Any]]:
+    """Rows for the three groupings: by method, by operator, by method and operator."""
+    rows: list[dict[str, Any]] = []
+    methods = sorted({t.method for t in trials})
+    operators = sorted({t.operator for t in trials})
+    for m in methods:
+        rows.append({"group": "method", "method": m, "operator": "all"} | summarize([t for t in trials if t.method == m]))
+    for o in operators:
+        rows.append({"group": "operator", "method": "all", "operator": o} | summarize([t for t in trials if t.operator == o]))
+    for m in methods:
+        for o in operators:
+            subset = [t for t in trials if t.method == m and t.operator == o]
+            if subset:
+                rows.append({"group": "method+operator", "method": m, "operator": o} | summarize(subset))
+    return rows
+
+
+def _csv_value(v: Any) -> Any:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return v
+
+
+def to_csv(rows: list[dict[str, Any]]) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=CSV_COLUMNS, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: _csv_value(r[k]) for k in CSV_COLUMNS})
+    return buf.getvalue()
+
+
+def _md(v: Any, digits: int = 2) -> str:
+    if v is None:
+        return "–"
+    if isinstance(v, float):
+        return f"{v:.{digits}f}"
+    return str(v)
+
+
+def to_markdown(rows: list[dict[str, Any]], trials: list[Trial], bad: list[tuple[Path, str]], cut: float | None,
+                sources: Sequence[Path]) -> str:
+    kept = [t for t in trials if not t.excluded]
+    lines = ["# Flattening report", ""]
+    lines.append(f"{len(trials)} trials from {', '.join(str(s) for s in sources)}"
+                 + (f" ({len(trials) - len(kept)} excluded: unstable simulation)" if len(kept) < len(trials) else "")
+                 + (f"; {len(bad)} file(s) left out (see the warnings)" if bad else "") + ".")
+    if cut is not None:
+        lines.append(f"Easy / hard: 2-means on the initial relative coverage R0 of all {len(kept)} trials; "
+                     f"easy when R0 > {cut:.4f}.")
+    else:
+        lines.append("Easy / hard: all trials fall into one cluster (easy).")
+    lines.append("Steps: press-and-drags until R > 0.99 or the protocol's maximum; sd: sample standard deviation.")
+    header = ("| {key} | trials | easy | hard | steps (easy) | steps (hard) | steps | steps sd | success | final R |\n"
+              "|{sep}---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for group, title, keys in (("method", "By method", ("method",)), ("operator", "By operator", ("operator",)),
+                               ("method+operator", "By method and operator", ("method", "operator"))):
+        lines += ["", f"## {title}", ""]
+        lines.append(header.format(key=" | ".join(keys), sep="---|" * (len(keys) - 1)))
+        for r in rows:
+            if r["group"] != group:
+                continue
+            name = " | ".join(str(r[k]) for k in keys)
+            easy_steps = _md(r["easy_steps_mean"]) + (f" ± {_md(r['easy_steps_std'])}" if r["easy_steps_std"] is not None else "")
+            hard_steps = _md(r["hard_steps_mean"]) + (f" ± {_md(r['hard_steps_std'])}" if r["hard_steps_std"] is not None else "")
+            success = f"{100 * r['success_rate']:.0f} %" if r["success_rate"] is not None else "–"
+            lines.append(f"| {name} | {r['trials']} | {r['easy']} | {r['hard']} | {easy_steps} | {hard_steps} | "
+                         f"{_md(r['steps_mean'])} | {_md(r['steps_std'])} | {success} | {_md(r['final_R_mean'], 3)} |")
+    lines += ["", "![steps](steps_histogram.png)", "", "![coverage](coverage_per_step.png)", ""]
+    return "\n".join(lines)
+
+
+def plot_steps_histogram(trials: list[Trial], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    kept = [t for t in trials if not t.excluded]
+    methods = sorted({t.method for t in kept})
+    top = max([t.steps for t in kept] + [1])
+    bins = list(range(0, top + 1))
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.45 * (top + 2) * max(1, len(methods)) ** 0.5), 3.8), dpi=110)
+    width = 0.8 / max(1, len(methods))
+    for i, m in enumerate(methods):
+        mine = [t for t in kept if t.method == m]
+        counts = [sum(1 for t in mine if t.success and t.steps == b) for b in bins] + [sum(1 for t in mine if not t.success)]
+        x = np.arange(len(bins) + 1) + (i - (len(methods) - 1) / 2) * width
+        ax.bar(x, counts, width=width, label=m)
+    ax.set_xticks(np.arange(len(bins) + 1), [str(b) for b in bins] + ["not flat"])
+    ax.set_xlabel("steps to flatten (R > 0.99)")
+    ax.set_ylabel("trials")
+    ax.yaxis.get_major_locator().set_params(integer=True)
+    ax.legend(frameon=False)
+    ax.set_title("Steps required per method")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def coverage_curves(trials: list[Trial]) -> dict[str, np.ndarray]:
+    """Per method: (trials, steps + 1) relative coverage, the last value carried forward."""
+    kept = [t for t in trials if not t.excluded]
+    length = max([len(t.relative_coverage) for t in kept] + [1])
+    out = {}
+    for m in sorted({t.method for t in kept}):
+        rows = [t.relative_coverage + [t.relative_coverage[-1]] * (length - len(t.relative_coverage)) for t in kept if t.method == m]
+        out[m] = np.array(rows, float)
+    return out
+
+
+def plot_coverage(trials: list[Trial], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 3.8), dpi=110)
+    for m, curves in coverage_curves(trials).items():
+        x = np.arange(curves.shape[1])
+        mean = curves.mean(0)
+        (line,) = ax.plot(x, mean, marker="o", ms=3, label=f"{m} (n={len(curves)})")
+        if len(curves) > 1:
+            sd = curves.std(0, ddof=1)
+            ax.fill_between(x, mean - sd, mean + sd, color=line.get_color(), alpha=0.15, lw=0)
+    ax.axhline(FLAT_THRESHOLD, color="0.4", lw=1, ls="--", label="R = 0.99")
+    ax.set_xlabel("step")
+    ax.set_ylabel("relative coverage R = F / C")
+    ax.xaxis.get_major_locator().set_params(integer=True)
+    ax.legend(frameon=False, loc="lower right")
+    ax.set_title("Coverage per step (mean ± sd)")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def write_report(dirs: Sequence[Path], out: Path, warn=None) -> tuple[list[dict[str, Any]], list[tuple[Path, str]]]:
+    trials, bad = load_all(dirs, warn)
+    if not trials:
+        where = ", ".join(str(d) for d in dirs)
+        if bad:
+            raise UsageError(f"no readable results.json under {where} ({len(bad)} bad file(s), first: {bad[0][0]}: {bad[0][1]})")
+        raise UsageError(f"no results.json under {where}")
+    cut = label_difficulty(trials)
+    rows = table(trials)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "report.csv").write_text(to_csv(rows))
+    (out / "report.md").write_text(to_markdown(rows, trials, bad, cut, dirs))
+    plot_steps_histogram(trials, out / "steps_histogram.png")
+    plot_coverage(trials, out / "coverage_per_step.png")
+    return rows, bad
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = sys.argv[1:] if argv is None else argv
+    try:
+        positional, options = parse_overrides(args)
+        unknown = sorted(set(options) - {"out"})
+        if unknown:
+            raise UsageError(f"unknown option {unknown[0]}; {USAGE}")
+        if not positional or any(a in ("-h", "--help") for a in positional):
+            raise UsageError(USAGE)
+        dirs = [Path(p) for p in positional]
+        for d in dirs:
+            if not d.exists():
+                raise UsageError(f"{d} not found")
+        out = Path(str(options.get("out") or dirs[0]))
+        rows, bad = write_report(dirs, out, warn=lambda msg: print(msg, file=sys.stderr))
+    except UsageError as err:
+        fail(str(err))
+    summary = {"trials": sum(r["trials"] + r["excluded"] for r in rows if r["group"] == "method"),
+               "methods": [r["method"] for r in rows if r["group"] == "method"], "bad_files": len(bad),
+               "report": str(out / "report.md")}
+    print(json.dumps(summary), flush=True)
+    if bad:
+        raise SystemExit(2)
+
+
+if __name__ == "__main__":
+    main()

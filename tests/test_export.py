@@ -1,0 +1,166 @@
+"""python -m flatten.export: a LeRobot v3.0 dataset (and robomimic HDF5) built from the
+trials' MCAP logs; read back with pyarrow and PyAV and checked against the MCAP."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from flatten.record import RecordConfig, decode_jpeg, read_mcap
+
+from conftest import REPO
+from test_record import synthetic_trial
+
+FPS = 5
+
+
+@pytest.fixture(scope="module")
+def trials(tmp_path_factory):
+    root = tmp_path_factory.mktemp("trials")
+    config = RecordConfig(rerun=False)
+    synthetic_trial(root / "a", steps=3, config=config, seed=0)
+    synthetic_trial(root / "b", steps=2, config=config, seed=1, gain=0.3)
+    # c: a trial killed after its first step (the MCAP cut short, no footer)
+    synthetic_trial(root / "full_c", steps=3, config=config, seed=2)
+    data = (root / "full_c" / "trial.mcap").read_bytes()
+    cut = next(n for n in range(len(data) // 3, len(data), 500)
+               if read_mcap_bytes(root, data[:n]).last_step == 1)
+    (root / "c").mkdir()
+    (root / "c" / "trial.mcap").write_bytes(data[:cut])
+    (root / "full_c" / "trial.mcap").unlink()
+    return root
+
+
+def read_mcap_bytes(root, data):
+    path = root / "probe.mcap"
+    path.write_bytes(data)
+    return read_mcap(path)
+
+
+def export(*args):
+    return subprocess.run([sys.executable, "-m", "flatten.export", *map(str, args)], cwd=REPO, capture_output=True,
+                          text=True, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def dataset(trials, tmp_path_factory):
+    out = tmp_path_factory.mktemp("export") / "ds"
+    done = export(trials / "a", trials / "b", trials / "c", f"out={out}", f"fps={FPS}")
+    assert done.returncode == 0, done.stderr
+    return out, done
+
+
+def expected(trials):
+    """What the MCAP logs say, per episode: images, states and actions."""
+    episodes = []
+    for name in ("a", "b", "c"):
+        log = read_mcap(trials / name / "trial.mcap")
+        frames, images, poses = log.topic("/trial/frame"), log.topic("/camera/image"), log.topic("/tool/pose")
+        rows = []
+        for a in log.topic("/trial/action"):
+            i = a["decided_on_frame"]
+            p = poses[i].pose
+            rows.append({"image": decode_jpeg(images[i].data),
+                         "state": [p.position.x, p.position.y, p.position.z, p.orientation.x, p.orientation.y,
+                                   p.orientation.z, p.orientation.w, frames[i]["coverage"], frames[i]["relative_coverage"]],
+                         "action": [*a["pixel"], *a["start_base"], *a["direction_px"], *a["direction_base"]],
+                         "reward": a["relative_coverage"] - frames[i]["relative_coverage"]})
+        episodes.append(rows)
+    return episodes
+
+
+def test_the_cli_warns_about_the_truncated_log_and_prints_one_line(dataset, trials):
+    _, done = dataset
+    assert json.loads(done.stdout) == {"format": "lerobot", "out": str(dataset[0]), "episodes": 3, "frames": 3 + 2 + 1}
+    warning = done.stderr.strip().splitlines()
+    assert len(warning) == 1 and str(trials / "c" / "trial.mcap") in warning[0] and "1 finished step" in warning[0]
+
+
+def test_lerobot_layout_and_parquet_round_trip(dataset, trials):
+    import pyarrow.parquet as pq
+
+    out, _ = dataset
+    info = json.loads((out / "meta/info.json").read_text())
+    assert info["codebase_version"] == "v3.0" and info["fps"] == FPS
+    assert (info["total_episodes"], info["total_frames"], info["total_tasks"]) == (3, 6, 1)
+    assert info["features"]["observation.image"]["dtype"] == "video"
+    assert info["features"]["observation.image"]["shape"] == [240, 240, 3]
+    assert info["features"]["action"]["shape"] == [10] and info["features"]["observation.state"]["shape"] == [9]
+    data = pq.read_table(out / "data/chunk-000/file-000.parquet").to_pydict()
+    episodes = pq.read_table(out / "meta/episodes/chunk-000/file-000.parquet").to_pydict()
+    tasks = pq.read_table(out / "meta/tasks.parquet")
+    assert tasks.column("task_index").to_pylist() == [0] and b"pandas" in tasks.schema.metadata
+    assert episodes["length"] == [3, 2, 1] and episodes["dataset_from_index"] == [0, 3, 5]
+    assert episodes["videos/observation.image/from_timestamp"] == pytest.approx([0.0, 3 / FPS, 5 / FPS])
+    assert data["index"] == list(range(6)) and data["episode_index"] == [0, 0, 0, 1, 1, 2]
+    assert data["frame_index"] == [0, 1, 2, 0, 1, 0]
+    assert data["timestamp"] == pytest.approx([0, 0.2, 0.4, 0, 0.2, 0])
+    assert data["next.done"] == [False, False, True, False, True, True]
+    flat = [row for ep in expected(trials) for row in ep]
+    np.testing.assert_allclose(np.array(data["observation.state"]), [r["state"] for r in flat], rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(np.array(data["action"]), [r["action"] for r in flat], rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(data["next.reward"], [r["reward"] for r in flat], atol=1e-6)
+    stats = json.loads((out / "meta/stats.json").read_text())
+    np.testing.assert_allclose(stats["action"]["mean"], np.mean([r["action"] for r in flat], 0), rtol=1e-5, atol=1e-6)
+    assert stats["action"]["count"] == [6] and np.array(stats["observation.image"]["mean"]).shape == (3, 1, 1)
+
+
+def test_video_frames_match_the_mcap_images(dataset, trials):
+    import av
+
+    out, _ = dataset
+    with av.open(str(out / "videos/observation.image/chunk-000/file-000.mp4")) as container:
+        stream = container.streams.video[0]
+        frames = [(float(f.pts * f.time_base), f.to_ndarray(format="rgb24")) for f in container.decode(stream)]
+    flat = [row for ep in expected(trials) for row in ep]
+    assert len(frames) == len(flat) == 6
+    assert [t for t, _ in frames] == pytest.approx([i / FPS for i in range(6)])
+    for (_, got), want in zip(frames, flat):
+        assert got.shape == want["image"].shape
+        assert np.abs(got.astype(int) - want["image"].astype(int)).mean() < 4.0  # x264 crf 18 on top of JPEG
+
+
+def test_hdf5_robomimic_layout(trials, tmp_path):
+    h5py = pytest.importorskip("h5py")
+    out = tmp_path / "demos.hdf5"
+    done = export(trials / "a", trials / "b", f"out={out}", "format=hdf5")
+    assert done.returncode == 0, done.stderr
+    flat = expected(trials)
+    with h5py.File(out) as f:
+        assert f["data"].attrs["total"] == 5 and sorted(f["data"]) == ["demo_0", "demo_1"]
+        demo = f["data/demo_0"]
+        assert demo.attrs["num_samples"] == 3 and demo["obs/image"].shape == (3, 240, 240, 3)
+        np.testing.assert_array_equal(demo["obs/image"][1], flat[0][1]["image"])
+        np.testing.assert_allclose(demo["actions"][:], [r["action"] for r in flat[0]], rtol=1e-6, atol=1e-6)
+        assert list(demo["dones"][:]) == [0, 0, 1]
+        assert json.loads(f["data"].attrs["env_args"])["env_name"] == "flatten"
+
+
+def test_export_bad_input_one_line_errors(trials, tmp_path):
+    for args, message in ((["out=" + str(tmp_path / "x")], "usage"), ([trials / "a"], "usage"),
+                          ([tmp_path / "missing", f"out={tmp_path / 'x'}"], "not found"),
+                          ([tmp_path, f"out={tmp_path / 'x'}", "format=zip"], "format must be lerobot or hdf5"),
+                          ([tmp_path / "nothing_here"], "usage")):
+        done = export(*args)
+        assert done.returncode == 2 and message in done.stderr, (args, done.stderr)
+        assert len(done.stderr.strip().splitlines()) == 1
+    (tmp_path / "empty").mkdir()
+    done = export(tmp_path / "empty", f"out={tmp_path / 'x'}")
+    assert done.returncode == 2 and "no trial.mcap under" in done.stderr
+
+
+@pytest.mark.lerobot
+def test_lerobot_itself_loads_the_dataset(dataset):
+    pytest.importorskip("lerobot")
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    out, _ = dataset
+    ds = LeRobotDataset("local/flatten", root=out, video_backend="pyav")
+    assert len(ds) == 6 and ds.num_episodes == 3
+    item = ds[4]
+    assert tuple(item["observation.image"].shape) == (3, 240, 240)
+    assert tuple(item["action"].shape) == (10,) and item["task"].startswith("Flatten the cloth")

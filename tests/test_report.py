@@ -1,0 +1,127 @@
+"""python -m flatten.report: the paper's table over a sweep, checked against numbers
+computed by hand for a small fixture set."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+
+import cv2
+import pytest
+
+from flatten.report import coverage_curves, label_difficulty, load_all, write_report
+
+from conftest import REPO
+
+# method, operator, trial, steps, success, stop_reason, relative coverage per step (step 0 first)
+FIXTURE = [
+    ("proposed", "gentle", 0, 2, True, "flat", [0.90, 0.95, 0.995]),
+    ("proposed", "gentle", 1, 3, True, "flat", [0.88, 0.93, 0.97, 0.992]),
+    ("proposed", "heavy", 0, 5, True, "flat", [0.60, 0.70, 0.80, 0.90, 0.95, 0.991]),
+    ("proposed", "heavy", 1, 6, False, "max_steps", [0.62, 0.65, 0.70, 0.75, 0.80, 0.85, 0.90]),
+    ("random", "gentle", 0, 4, True, "flat", [0.90, 0.92, 0.95, 0.98, 0.993]),
+    ("random", "gentle", 1, 6, False, "max_steps", [0.88, 0.89, 0.90, 0.91, 0.92, 0.93, 0.94]),
+    ("random", "heavy", 0, 6, False, "max_steps", [0.60, 0.62, 0.64, 0.66, 0.68, 0.70, 0.72]),
+    ("random", "heavy", 1, 2, False, "sim_unstable: cloth exploded", [0.62, 0.70, 0.10]),  # excluded
+]
+
+
+def make_sweep(root):
+    for method, operator, trial, steps, success, stop, rc in FIXTURE:
+        d = root / "sapien" / method / operator / f"trial_{trial}"
+        d.mkdir(parents=True)
+        (d / "results.json").write_text(json.dumps({
+            "backend": "sapien", "method": method, "operator": operator, "trial": trial, "steps": steps,
+            "success": success, "stop_reason": stop, "relative_coverage": rc, "initial_coverage": 0.3 * rc[0],
+            "complete": True}))
+    return root
+
+
+@pytest.fixture
+def sweep(tmp_path):
+    return make_sweep(tmp_path / "sweep")
+
+
+def row(rows, group, method, operator):
+    return next(r for r in rows if r["group"] == group and r["method"] == method and r["operator"] == operator)
+
+
+def test_the_table_matches_the_hand_computed_numbers(sweep):
+    rows, bad = write_report([sweep], sweep)
+    assert bad == []
+    a = row(rows, "method", "proposed", "all")
+    # easy: R0 in {0.88, 0.90}, hard: R0 in {0.60, 0.62} (2-means over the 7 kept trials)
+    assert (a["trials"], a["easy"], a["hard"], a["excluded"]) == (4, 2, 2, 0)
+    assert a["easy_steps_mean"] == pytest.approx(2.5) and a["easy_steps_std"] == pytest.approx(0.70710678)
+    assert a["hard_steps_mean"] == pytest.approx(5.5) and a["hard_steps_std"] == pytest.approx(0.70710678)
+    assert a["steps_mean"] == pytest.approx(4.0) and a["steps_std"] == pytest.approx((10 / 3) ** 0.5)
+    assert a["success_rate"] == pytest.approx(0.75)
+    assert a["final_R_mean"] == pytest.approx((0.995 + 0.992 + 0.991 + 0.90) / 4)
+    b = row(rows, "method", "random", "all")
+    assert (b["trials"], b["easy"], b["hard"], b["excluded"]) == (3, 2, 1, 1)
+    assert b["easy_steps_mean"] == pytest.approx(5.0) and b["easy_steps_std"] == pytest.approx(2 ** 0.5)
+    assert b["hard_steps_mean"] == pytest.approx(6.0) and b["hard_steps_std"] is None
+    assert b["steps_mean"] == pytest.approx(16 / 3) and b["steps_std"] == pytest.approx((4 / 3) ** 0.5)
+    assert b["success_rate"] == pytest.approx(1 / 3)
+    g = row(rows, "operator", "all", "gentle")
+    assert (g["trials"], g["easy"], g["hard"]) == (4, 4, 0)
+    assert g["steps_mean"] == pytest.approx(3.75) and g["steps_std"] == pytest.approx((8.75 / 3) ** 0.5)
+    h = row(rows, "operator", "all", "heavy")
+    assert (h["trials"], h["easy"], h["hard"], h["excluded"]) == (3, 0, 3, 1)
+    assert h["hard_steps_mean"] == pytest.approx(17 / 3) and h["success_rate"] == pytest.approx(1 / 3)
+    ph = row(rows, "method+operator", "proposed", "heavy")
+    assert (ph["trials"], ph["hard"], ph["hard_steps_mean"], ph["success_rate"]) == (2, 2, 5.5, 0.5)
+    assert len([r for r in rows if r["group"] == "method+operator"]) == 4
+
+
+def test_report_files_csv_markdown_and_plots(sweep):
+    write_report([sweep], sweep)
+    with open(sweep / "report.csv") as f:
+        table = list(csv.DictReader(f))
+    a = next(r for r in table if r["group"] == "method" and r["method"] == "proposed")
+    assert (a["easy"], a["hard"], a["easy_steps_mean"], a["hard_steps_mean"], a["success_rate"]) == ("2", "2", "2.5", "5.5", "0.75")
+    assert next(r for r in table if r["method"] == "random" and r["group"] == "method")["hard_steps_std"] == ""
+    md = (sweep / "report.md").read_text()
+    assert "| proposed | 4 | 2 | 2 | 2.50 ± 0.71 | 5.50 ± 0.71 | 4.00 | 1.83 | 75 % | 0.970 |" in md
+    assert "1 excluded" in md and "easy when R0 > 0.7500" in md
+    for name in ("steps_histogram.png", "coverage_per_step.png"):
+        image = cv2.imread(str(sweep / name))
+        assert image is not None and image.shape[0] > 200 and image.std() > 10
+
+
+def test_coverage_curves_carry_the_last_value_forward(sweep):
+    trials, _ = load_all([sweep])
+    label_difficulty(trials)
+    curves = coverage_curves(trials)
+    assert curves["proposed"].shape == (4, 7) and curves["random"].shape == (3, 7)
+    assert curves["proposed"][:, 1].mean() == pytest.approx((0.95 + 0.93 + 0.70 + 0.65) / 4)
+    assert curves["proposed"][0, -1] == pytest.approx(0.995)
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "flatten.report", *map(str, args)], cwd=REPO, capture_output=True,
+                          text=True, timeout=120)
+
+
+def test_cli_bad_input_one_line_errors_and_warnings(sweep, tmp_path):
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    done = run(empty)
+    assert done.returncode == 2 and done.stderr.strip() == f"error: no results.json under {empty}"
+    done = run(tmp_path / "missing")
+    assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1 and "not found" in done.stderr
+    corrupt = sweep / "sapien/proposed/gentle/trial_9/results.json"
+    corrupt.parent.mkdir()
+    corrupt.write_text('{"method": "proposed", "steps": ')
+    out = tmp_path / "out"
+    done = run(sweep, f"out={out}")
+    assert done.returncode == 2
+    warnings = done.stderr.strip().splitlines()
+    assert len(warnings) == 1 and warnings[0].startswith(f"warning: {corrupt}: not valid JSON")
+    assert "Traceback" not in done.stderr
+    assert json.loads(done.stdout)["trials"] == 8 and (out / "report.md").exists()
+    assert "1 file(s) left out" in (out / "report.md").read_text()
+    good = run(make_sweep(tmp_path / "good"))
+    assert good.returncode == 0 and good.stderr == ""
