@@ -164,8 +164,8 @@ def test_deterministic(params):
                                               ((0.1, 0.0), (-1.0, 0.0))])
 def test_drag_moves_the_cloth_under_the_finger_not_the_whole_cloth(cloth, start, direction):
     # press near the middle of an edge, drag toward the centre: the gripped patch follows
-    # the finger, the cloth ahead buckles into a wrinkle, the far part stays.  (Dragging a
-    # flat cloth outward slides it: it is nearly inextensible, see the report.)
+    # the finger, the cloth ahead buckles into a wrinkle, the far part stays (the pull, ~0.4 N,
+    # stays within the grip's 0.6 N; outward, see the next test).
     x0 = cloth.positions()
     start = np.array(start)
     under = np.hypot(x0[:, 0] - start[0], x0[:, 1] - start[1]) < R
@@ -179,6 +179,43 @@ def test_drag_moves_the_cloth_under_the_finger_not_the_whole_cloth(cloth, start,
     assert centroid <= 0.4 * D
     assert cloth.coverage_area() < 0.95 * cloth.flat_area()  # a wrinkle formed ahead
     assert cloth.health() is None
+
+
+@pytest.mark.parametrize("start, direction", [((0.0, 0.115), (0.0, 1.0)), ((0.115, 0.03), (1.0, 0.0))])
+def test_outward_drag_on_a_flat_cloth_slips_instead_of_sliding_it(start, direction):
+    # Pressed 6 cm inside an edge and dragged 8 cm outward.  The cloth stretches <= 3 %, so
+    # any vertex behind the finger must stay within 1.03x its rest distance of it: moving the
+    # patch under the finger by 0.8 d moves the centroid by >= 0.45 d, whatever holds the rest
+    # (0.33 d would need 10 % give).  So "patch >= 0.8 d, centroid <= 0.4 d" is out of reach;
+    # what decides is the grip: dragging the whole cloth takes mu_table*m*g = 0.88 N, more than
+    # the finger's headroom (1.05 - 0.9) x 4 N = 0.6 N, so the finger slips and the cloth stays.
+    params = ClothParams()
+    cloth = WarpCloth(params)
+    cloth.reset_flat()
+    x0 = cloth.positions()
+    press_drag(cloth, start, direction, D)
+    d = np.array(direction, float)
+    centroid = float((cloth.positions() - x0)[:, :2].mean(axis=0) @ d)
+    print(f"\nflat outward drag {D} m: centroid {centroid / D:.2f} d")
+    assert abs(centroid) <= 0.1 * D
+    assert cloth.coverage_area() >= 0.98 * cloth.flat_area()
+    assert cloth.health() is None
+    # with a grip strong enough for the whole cloth's friction, the same drag slides it whole
+    strong = WarpCloth(dataclasses.replace(params, finger_force=20.0))
+    strong.reset_flat()
+    press_drag(strong, start, direction, D)
+    assert float((strong.positions() - x0)[:, :2].mean(axis=0) @ d) >= 0.7 * D
+
+
+def test_grip_slips_once_the_dragged_cloth_pulls_harder_than_the_finger_holds():
+    cloth = WarpCloth(ClothParams())
+    cloth.reset_flat()
+    log = []
+    press_drag(cloth, (0.0, 0.115), (0.0, 1.0), D, on_step=lambda c, centre: log.append(c.grip()))
+    pulls = [f for f, _ in log]
+    assert any(s for _, s in log)  # it slipped ...
+    assert max(pulls) <= (1.05 - 0.9) * 4.0 + 0.1  # ... once the pull reached the headroom
+    assert cloth.pinched().sum() == 0
 
 
 def test_ball_does_not_sink_into_the_cloth(cloth, params):
@@ -206,8 +243,8 @@ def test_pinch_holds_and_releases(cloth):
     assert cloth.pinched().sum() >= 1
     held = cloth.pinched().copy()
     x0 = cloth.positions()
-    for _ in range(30):
-        cloth.step(DT, Finger(c, R, [0.05, 0.0, 0.0]))
+    for _ in range(30):  # pressed hard enough to drag the whole flat cloth (see the grip tests)
+        cloth.step(DT, Finger(c, R, [0.05, 0.0, 0.0], force=20.0))
         c = c + [0.05 * DT, 0, 0]
     moved = cloth.positions()[held] - x0[held]
     assert np.allclose(moved[:, 0], 0.05 * 30 * DT, atol=1e-4)  # stuck to the ball
@@ -225,6 +262,58 @@ def test_unfold_a_folded_corner_raises_coverage(cloth):
     after = cloth.coverage_area()
     print(f"\ncoverage flat {cloth.flat_area():.4f}, folded {folded:.4f}, after one drag {after:.4f} m^2")
     assert after > folded + 0.25 * (cloth.flat_area() - folded)
+    assert cloth.health() is None
+
+
+def test_the_finger_holds_the_layer_under_the_fold_while_it_drags_the_top_one(cloth):
+    fold_corner(cloth)
+    x0 = cloth.positions()
+    start = x0[0, :2] - 0.01 / np.sqrt(2)
+    below = (np.hypot(x0[:, 0] - start[0], x0[:, 1] - start[1]) < R) & (x0[:, 2] < 0.003)
+    assert below.sum() >= 2
+    # the flap rests on the lower layer, which carries its weight to the table
+    assert cloth.layer_load()[below].mean() >= 0.5
+    held = []
+    press_drag(cloth, start, (-1.0, -1.0), 0.1, on_step=lambda c, _: held.append(int(c.anchored().sum())))
+    assert max(held) >= 2  # squeezed onto the table under the finger ...
+    moved = np.linalg.norm((cloth.positions() - x0)[below, :2], axis=1)
+    assert moved.max() <= 0.01  # ... it stays while the flap slides off it
+    assert cloth.health() is None
+
+
+def crumple(cloth: WarpCloth, seed: int, picks: int = 3):
+    """Pick a small patch, lift it 12 cm, carry it up to 10 cm, drop it; `picks` times."""
+    rng = np.random.default_rng(seed)
+    for _ in range(picks):
+        x = cloth.positions()
+        ids = np.flatnonzero(np.linalg.norm(x[:, :2] - x[rng.integers(len(x)), :2], axis=1) < 0.012)
+        s = x[ids].copy()
+        off = np.r_[rng.uniform(-0.1, 0.1, 2), 0.0]
+        for k in range(1, 31):
+            cloth.grab(ids, s + [0.0, 0.0, 0.12 * k / 30])
+            cloth.step(DT)
+        for k in range(1, 31):
+            cloth.grab(ids, s + [0.0, 0.0, 0.12] + off * k / 30)
+            cloth.step(DT)
+        cloth.release()
+        for _ in range(40):
+            cloth.step(DT)
+
+
+def test_a_drag_on_a_crumpled_pile_stays_healthy_and_loads_the_bottom_layers(cloth):
+    crumple(cloth, seed=1)
+    for _ in range(13):
+        cloth.step(DT)  # a layer search has run since the last drop
+    load = cloth.layer_load()
+    assert load.max() >= 2.0  # the bottom of a stack carries every layer above it
+    x = cloth.positions()
+    com = x[:, :2].mean(axis=0)
+    d = np.array([1.0, 0.0])
+    worst = [0.0]
+    press_drag(cloth, com, d, D, on_step=lambda c, _: worst.__setitem__(0, max(worst[0], c.max_stretch())))
+    print(f"\nmax stretch during the drag {worst[0]:.2f}, centroid moved "
+          f"{(cloth.positions()[:, :2].mean(axis=0) - com) @ d / D:.2f} d")
+    assert worst[0] < 2.0  # an anchored or jammed vertex never lets the grip tear an edge
     assert cloth.health() is None
 
 

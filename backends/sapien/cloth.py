@@ -6,8 +6,10 @@ took 1.9 s wall per simulated second (1.3-1.5 s replaying a CPU graph), `SolverV
 against a budget of ~0.4 s (a trial is <= 20 press-and-drag steps of ~5 s simulated in
 90 s wall).  Newton also has no pinch rule and no way to grip only the top layer of a fold.
 So this module holds a few focused kernels instead: distance constraints (stretch, shear,
-skip-one bending), table / ball / layer contact with Coulomb friction, the pinch rule,
-kinematic handles and long-range attachments; ~0.25 s wall per simulated second here at
+skip-one bending), table / ball / layer contact with Coulomb friction (layers pass their weight
+down to the table), the pinch rule with a grip limited by the finger's friction, the layers
+under the grip held on the table while the finger presses, kinematic handles and long-range
+attachments; ~0.25 s wall per simulated second here at
 1200 substeps/s (see `bench_cloth`).
 
 Conventions: metres, seconds, z up, the table is the plane z = table_z.
@@ -41,7 +43,7 @@ class ClothParams:
     damping: float = 2.0  # 1/s, linear damping of vertex velocities (air + internal)
     thickness: float = 0.003  # cloth thickness = collision margin (vertices sit at thickness/2)
     table_friction: float = 0.9  # Coulomb, cloth on table
-    finger_friction: float = 1.0  # Coulomb, cloth on fingertip ball
+    finger_friction: float = 1.05  # Coulomb, cloth on a rubber fingertip ball
     # Grip limit: a pinched patch follows the finger only while the finger's friction beats
     # the friction under the patch plus the pull of the cloth it drags:
     # mu_finger*F >= mu_under*F + pull, pull = sliding friction of the vertices the grip's
@@ -148,6 +150,9 @@ class Finger:
 
 _SUPPORTS = 4  # lower-layer vertices remembered per vertex by the layering search
 _TETHER_SLACK = 1.03  # long-range attachments leave the first 3 % of stretch to XPBD
+_LOAD_UNIT = 12  # one vertex weight in `covered` (divisible by 1..4 supports: exact int shares)
+_MAX_LOAD = 8 * _LOAD_UNIT  # at most 8 layers' weight counted on a vertex
+_ANCHOR_TAUT = 1.3  # edge stretch beyond which the finger's squeeze no longer holds a lower layer
 
 
 @wp.func
@@ -160,12 +165,12 @@ def _pinch_radius(gap: float, r: float, pinch_gap: float, pinch_min_r: float):
 @wp.kernel
 def _pinch_candidates(x: wp.array(dtype=wp.vec3), pinched: wp.array(dtype=int), grabbed: wp.array(dtype=int),
                       ball_c: wp.array(dtype=wp.vec3), ball_r: wp.array(dtype=float), ball_on: wp.array(dtype=int),
-                      pin_count: wp.array(dtype=int), cand_top: wp.array(dtype=float), k: int, table_z: float,
-                      pinch_gap: float, pinch_min_r: float):
+                      pin_count: wp.array(dtype=int), cand_top: wp.array(dtype=float), covered: wp.array(dtype=int),
+                      k: int, table_z: float, pinch_gap: float, pinch_min_r: float):
     # highest cloth under the ball at first touch: only that layer gets gripped
     i = wp.tid()
-    if ball_on[0] == 0 or pin_count[0] != 0 or grabbed[i] != 0:
-        return
+    if ball_on[0] == 0 or pin_count[0] != 0 or grabbed[i] != 0 or covered[i] != 0:
+        return  # a covered vertex is not the top layer, however flat the ball squeezed the stack
     c = ball_c[k]
     r = ball_r[0]
     gap = c[2] - r - table_z
@@ -180,7 +185,8 @@ def _pinch_candidates(x: wp.array(dtype=wp.vec3), pinched: wp.array(dtype=int), 
 
 @wp.kernel
 def _grip_state(pin_count: wp.array(dtype=int), cand_top: wp.array(dtype=float), resist: wp.array(dtype=int),
-                grip_mu: wp.array(dtype=float), force: wp.array(dtype=float), slipped: wp.array(dtype=int),
+                grip_mu: wp.array(dtype=float), grip_top: wp.array(dtype=float), force: wp.array(dtype=float),
+                slipped: wp.array(dtype=int),
                 ball_c: wp.array(dtype=wp.vec3), ball_r: wp.array(dtype=float), ball_on: wp.array(dtype=int),
                 k: int, table_z: float, pinch_gap: float, mu_ball: float, mu_table: float, mu_self: float,
                 layer_h: float):
@@ -191,10 +197,12 @@ def _grip_state(pin_count: wp.array(dtype=int), cand_top: wp.array(dtype=float),
     if pin_count[0] == 0:
         # a grip may start now: the patch's underside rubs on the table, or on a lower layer
         grip_mu[0] = mu_table
+        grip_top[0] = cand_top[0]  # height of the layer the grip takes
         if cand_top[0] > layer_h:
             grip_mu[0] = mu_self
         return
-    if float(resist[0]) * 1.0e-6 > (mu_ball - grip_mu[0]) * force[0]:
+    pull = wp.sqrt(float(resist[0]) * float(resist[0]) + float(resist[1]) * float(resist[1])) * 1.0e-6
+    if pull > (mu_ball - grip_mu[0]) * force[0]:
         slipped[0] = 1
 
 
@@ -207,6 +215,8 @@ def _predict(x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), x_prev: wp.
              ball_c: wp.array(dtype=wp.vec3), ball_v: wp.array(dtype=wp.vec3),
              ball_r: wp.array(dtype=float), ball_on: wp.array(dtype=int), sub_dt: wp.array(dtype=float),
              pin_count: wp.array(dtype=int), cand_top: wp.array(dtype=float), slipped: wp.array(dtype=int),
+             anchored: wp.array(dtype=int), grip_top: wp.array(dtype=float), pin_tether_to: wp.array(dtype=int),
+             pin_tether_len: wp.array(dtype=float), covered: wp.array(dtype=int), taut: wp.array(dtype=int),
              k: int, remaining: int, gravity: float, damping: float, max_speed: float,
              table_z: float, r_c: float, pinch_gap: float, pinch_min_r: float, pinch_release: float,
              layer_gap: float):
@@ -222,8 +232,10 @@ def _predict(x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), x_prev: wp.
         x[i] = p + (grab_target[i] - p) / float(remaining)
         w[i] = 0.0
         pinched[i] = 0
+        anchored[i] = 0
         return
     pin = int(0)
+    anchor = int(0)
     if ball_on[0] != 0:
         c = ball_c[k]
         r = ball_r[0]
@@ -239,9 +251,32 @@ def _predict(x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), x_prev: wp.
             elif pin_count[0] == 0 and rho <= r_pin and p[2] < c[2] - 0.5 * r:
                 # grip only at first touch (a sliding finger must not sweep the cloth ahead
                 # into a pile under it) and only the top layer of a fold
-                if p[2] - table_z >= cand_top[0] - 0.5 * layer_gap:
+                if p[2] - table_z >= cand_top[0] - 0.5 * layer_gap and covered[i] == 0:
                     pin = 1
+            if pin == 0 and pin_count[0] != 0 and pin_tether_to[i] >= 0:
+                # the layers under the gripped one are squeezed onto the table by the finger's
+                # force: held by mu_table*F below, dragged by only mu_self*F from the layer
+                # sliding over them, they stay put (instead of being ploughed by a ball that in
+                # truth rides on top of them).  Only cloth far from the grip along the sheet
+                # (another layer, not the gripped layer's own skirt), so no edge is fought over.
+                far = _TETHER_SLACK * pinch_release * (r + r_pin)
+                reach = r
+                if anchored[i] != 0:
+                    reach = r * pinch_release
+                hz = p[2] - table_z
+                lower = hz < grip_top[0] + 0.5 * layer_gap and (covered[i] != 0 or hz < grip_top[0] - 0.5 * layer_gap)
+                if rho <= reach and pin_tether_len[i] > far and lower:
+                    # ... and only while no edge of it is pulled taut (see _taut_edges): then it
+                    # belongs to a layer being dragged, and the sheet's tension beats the squeeze
+                    anchor = 1
+                    if taut[i] != 0:
+                        anchor = 0
     pinched[i] = pin
+    anchored[i] = anchor
+    if anchor != 0:
+        x[i] = wp.vec3(p[0], p[1], wp.max(p[2], table_z + r_c))
+        w[i] = 0.0
+        return
     if pin != 0:
         # squeezed: stick to the ball horizontally (the arm drives it, the cloth cannot resist)
         bv = ball_v[0]
@@ -255,6 +290,25 @@ def _predict(x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), x_prev: wp.
         vel = vel * (max_speed / s)
     x[i] = p + vel * dt
     w[i] = inv_m[i]
+
+
+@wp.kernel
+def _taut_edges(x: wp.array(dtype=wp.vec3), taut: wp.array(dtype=int), n_side: int, limit: float):
+    # 1 where a stretch edge of the vertex is longer than `limit` (read-only on x: no races)
+    i = wp.tid()
+    p = x[i]
+    row = i / n_side
+    col = i - row * n_side
+    t = int(0)
+    if col > 0 and wp.length(x[i - 1] - p) > limit:
+        t = 1
+    if col < n_side - 1 and wp.length(x[i + 1] - p) > limit:
+        t = 1
+    if row > 0 and wp.length(x[i - n_side] - p) > limit:
+        t = 1
+    if row < n_side - 1 and wp.length(x[i + n_side] - p) > limit:
+        t = 1
+    taut[i] = t
 
 
 @wp.kernel
@@ -285,14 +339,17 @@ def _pinch_tethers(pinched: wp.array(dtype=int), pin_count: wp.array(dtype=int),
 def _roll_pinch_count(pin_count: wp.array(dtype=int), cand_top: wp.array(dtype=float), resist: wp.array(dtype=int)):
     pin_count[0] = pin_count[1]
     pin_count[1] = 0
-    resist[0] = resist[1]
-    resist[1] = 0
+    resist[0] = resist[2]
+    resist[1] = resist[3]
+    resist[2] = 0
+    resist[3] = 0
     cand_top[0] = -1.0e9
 
 
 @wp.kernel
 def _find_supports(grid: wp.uint64, x: wp.array(dtype=wp.vec3), supports: wp.array(dtype=int, ndim=2),
-                   covered: wp.array(dtype=int), n_side: int, radius: float, reach: float, layer_gap: float):
+                   covered: wp.array(dtype=int), load_prev: wp.array(dtype=int), n_side: int, radius: float,
+                   reach: float, layer_gap: float):
     # for each vertex, the nearest few vertices of *other* parts of the cloth just below it
     i = wp.tid()
     p = x[i]
@@ -325,10 +382,16 @@ def _find_supports(grid: wp.uint64, x: wp.array(dtype=wp.vec3), supports: wp.arr
                 best_d[s] = dh
                 best_j[s] = j
                 break
+    ns = int(0)
     for s in range(_SUPPORTS):
         supports[i, s] = best_j[s]
         if best_j[s] >= 0:
-            covered[best_j[s]] = 1  # every writer writes 1: no race in the result
+            ns += 1
+    # the weight of this vertex and of what lay on it at the last search rests on its supports
+    # (in 1/12 vertex weights, ints: order-free sums); a stack's load reaches its bottom over
+    # a few searches (every self_collision_every substeps)
+    for s in range(ns):
+        wp.atomic_add(covered, best_j[s], (_LOAD_UNIT + wp.min(load_prev[i], _MAX_LOAD)) / ns)
 
 
 @wp.kernel
@@ -380,9 +443,8 @@ def _collide(x: wp.array(dtype=wp.vec3), w: wp.array(dtype=float),
              ball_c: wp.array(dtype=wp.vec3), ball_r: wp.array(dtype=float), ball_on: wp.array(dtype=int),
              supports: wp.array(dtype=int, ndim=2), tether_to: wp.array(dtype=int),
              tether_len: wp.array(dtype=float), pin_tether_to: wp.array(dtype=int),
-             pin_tether_len: wp.array(dtype=float), texture: wp.array(dtype=float), resist: wp.array(dtype=int),
-             k: int, table_z: float, r_c: float, layer_gap: float, support_radius: float, count: int,
-             g: float, mu_table: float, mu_self: float):
+             pin_tether_len: wp.array(dtype=float), texture: wp.array(dtype=float), k: int, table_z: float, r_c: float,
+             layer_gap: float, support_radius: float):
     i = wp.tid()
     if w[i] == 0.0:
         return
@@ -392,17 +454,7 @@ def _collide(x: wp.array(dtype=wp.vec3), w: wp.array(dtype=float),
     # or the friction of a dragged band, through 40 edges: without these it stretched 15-500 %
     # and sprang back when let go.
     p = _tether(p, x, tether_to[i], tether_len[i])
-    q = _tether(p, x, pin_tether_to[i], pin_tether_len[i])
-    if count != 0 and (q[0] != p[0] or q[1] != p[1]):
-        # dragged by the grip: the finger has to pay this vertex's sliding friction
-        hz = p[2] - table_z
-        mu = float(0.0)  # hanging: no friction
-        if hz < r_c + 0.5 * layer_gap:
-            mu = mu_table
-        elif hz < r_c + 4.0 * layer_gap:
-            mu = mu_self  # on a lower layer
-        wp.atomic_add(resist, 1, int(mu * g / w[i] * 1.0e6))  # micro-newtons: exact sums, deterministic
-    p = q
+    p = _tether(p, x, pin_tether_to[i], pin_tether_len[i])
     if ball_on[0] != 0:
         d = p - ball_c[k]
         dist = wp.length(d)
@@ -469,8 +521,12 @@ def _friction_velocity(x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), x
                        depth_ball: wp.array(dtype=float), depth_self: wp.array(dtype=float),
                        covered: wp.array(dtype=int), ball_c: wp.array(dtype=wp.vec3),
                        ball_v: wp.array(dtype=wp.vec3), ball_r: wp.array(dtype=float),
-                       sub_dt: wp.array(dtype=float), slipped: wp.array(dtype=int), k: int, mu_table: float,
-                       mu_ball: float, mu_self: float, max_speed: float):
+                       sub_dt: wp.array(dtype=float), slipped: wp.array(dtype=int), pin_count: wp.array(dtype=int),
+                       resist: wp.array(dtype=int), tether_to: wp.array(dtype=int),
+                       tether_len: wp.array(dtype=float), pin_tether_to: wp.array(dtype=int),
+                       pin_tether_len: wp.array(dtype=float), texture: wp.array(dtype=float), k: int,
+                       mu_table: float, mu_ball: float, mu_self: float, max_speed: float, g: float,
+                       table_z: float, r_c: float):
     i = wp.tid()
     dt = sub_dt[0]
     p = x[i]
@@ -483,14 +539,34 @@ def _friction_velocity(x: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), x
         lim_ball = mu_ball * depth_ball[i]
         if covered[i] != 0:
             lim_ball = mu_self * depth_ball[i]  # the ball acts through the layer on top
-        # cloth on cloth acts against the world: the lower layer barely moves
-        lim_tab = mu_table * depth_table[i] + mu_self * depth_self[i]
+        # cloth on cloth acts against the world: the lower layer barely moves.  A covered vertex
+        # presses on what is under it with the weight of the layers above it too: its normal
+        # displacement grows by that weight x dt^2 (the finger's push is already in the depth)
+        extra = float(wp.min(covered[i], _MAX_LOAD)) / float(_LOAD_UNIT) * g * dt * dt
+        lim_tab = float(0.0)
+        if depth_table[i] > 0.0:
+            lim_tab = mu_table * (depth_table[i] + extra)
+        if depth_self[i] > 0.0:
+            lim_tab = lim_tab + mu_self * (depth_self[i] + extra)
         if lim_ball >= lim_tab and slipped[0] == 0:  # a slipping finger loses to the table
             p = _table_friction(p, p0, lim_tab)
             p = _ball_friction(p, p0, ball_c[k], ball_v[0] * dt, lim_ball)
         else:
             p = _ball_friction(p, p0, ball_c[k], ball_v[0] * dt, lim_ball)
             p = _table_friction(p, p0, lim_tab)
+        if pin_count[1] != 0 and depth_ball[i] == 0.0:
+            # quasi-static: the friction the dragged cloth meets is the pull the grip must supply
+            # (micro-newtons in ints: exact, order-free sums on any device)
+            f = (p - x[i]) / (w[i] * dt * dt)
+            wp.atomic_add(resist, 2, int(f[0] * 1.0e6))
+            wp.atomic_add(resist, 3, int(f[1] * 1.0e6))
+        # the sheet is (nearly) inextensible: friction may slow a vertex, never hold it farther
+        # from a held or gripped vertex than along the cloth.  Without this, a vertex jammed under
+        # the ball (friction from its mm-deep squeeze) let the gripped patch stretch its edges
+        # up to the ball's width (2.56x rest); the grip pays for the drag through `resist`.
+        q = _tether(_tether(p, x, tether_to[i], tether_len[i]), x, pin_tether_to[i], pin_tether_len[i])
+        if q[0] != p[0] or q[1] != p[1] or q[2] != p[2]:
+            p = wp.vec3(q[0], q[1], wp.max(q[2], table_z + r_c + texture[i]))
         x[i] = p
     vel = (p - p0) / dt
     if w[i] > 0.0:
@@ -643,12 +719,16 @@ class WarpCloth:
             self._sub_dt = wp.full(1, params.substep_dt, dtype=float)
             self._pin_count = wp.zeros(2, dtype=int)  # [previous substep, this substep]
             self._cand_top = wp.full(1, -1.0e9, dtype=float)
-            self._resist = wp.zeros(2, dtype=int)  # uN the grip drags [previous substep, this substep]
+            self._resist = wp.zeros(4, dtype=int)  # uN x, y of friction on the dragged cloth [previous, this substep]
             self._grip_mu = wp.zeros(1, dtype=float)  # friction under the gripped patch
+            self._grip_top = wp.zeros(1, dtype=float)  # height above the table of the gripped layer
+            self._anchored = wp.zeros(n * n, dtype=int)  # 1: a lower layer held on the table by the finger
             self._finger_force = wp.full(1, params.finger_force, dtype=float)
             self._slipped = wp.zeros(1, dtype=int)  # 1: the finger slipped off its patch until it lifts
             self._supports = wp.full((n * n, _SUPPORTS), -1, dtype=int)
-            self._covered = wp.zeros(n * n, dtype=int)  # 1: another layer lies on this vertex
+            self._covered = wp.zeros(n * n, dtype=int)  # weight of the layers on this vertex, _LOAD_UNIT each
+            self._load_prev = wp.zeros(n * n, dtype=int)
+            self._taut = wp.zeros(n * n, dtype=int)  # 1: an edge of this vertex is pulled taut
             self._tether_to = wp.full(n * n, -1, dtype=int)
             self._tether_len = wp.zeros(n * n, dtype=float)
             self._pin_tether_to = wp.full(n * n, -1, dtype=int)
@@ -668,7 +748,8 @@ class WarpCloth:
     def reset_flat(self) -> None:
         """Flat, at rest, on the table, nothing grabbed or pinched."""
         self._x.assign(self._rest)
-        for arr in (self._v, self._pinched, self._grabbed, self._pin_count, self._resist, self._slipped):
+        for arr in (self._v, self._pinched, self._grabbed, self._pin_count, self._resist, self._slipped,
+                    self._anchored, self._load_prev, self._taut):
             arr.zero_()
         self._tether_to.fill_(-1)
         self._pin_tether_to.fill_(-1)
@@ -687,6 +768,9 @@ class WarpCloth:
         else:
             self._v.assign(np.asarray(velocities, dtype=np.float32).reshape(self.n_vertices, 3))
         self._pinched.zero_()
+        self._anchored.zero_()
+        self._load_prev.zero_()
+        self._taut.zero_()
         self._pin_count.zero_()
         self._resist.zero_()
         self._slipped.zero_()
@@ -708,10 +792,19 @@ class WarpCloth:
         """Boolean (n,) mask of the vertices stuck to the ball in the last substep."""
         return self._pinched.numpy() != 0
 
+    def anchored(self) -> np.ndarray:
+        """Boolean (n,) mask of the lower-layer vertices the pressing finger holds on the table."""
+        return self._anchored.numpy() != 0
+
+    def layer_load(self) -> np.ndarray:
+        """(n,) weight of the cloth resting on each vertex, in vertex weights (last layer search)."""
+        return self._covered.numpy().astype(np.float64) / _LOAD_UNIT
+
     def grip(self) -> tuple[float, bool]:
         """(N of sliding friction the grip dragged in the last substep, whether the finger has
         slipped off its patch since it touched down)."""
-        return float(self._resist.numpy()[0]) * 1e-6, bool(self._slipped.numpy()[0])
+        r = self._resist.numpy()
+        return float(np.hypot(r[0], r[1])) * 1e-6, bool(self._slipped.numpy()[0])
 
     def vertex_normals(self) -> np.ndarray:
         x = self.positions()
@@ -827,21 +920,24 @@ class WarpCloth:
         for k in range(n_sub):
             if self._hash is not None and k % p.self_collision_every == 0:
                 self._hash.build(self._x, self._support_reach)
+                wp.copy(self._load_prev, self._covered)
                 self._covered.zero_()
                 wp.launch(_find_supports, n, inputs=[self._hash.id, self._x, self._supports, self._covered,
-                                                     p.resolution, self._support_radius, self._support_reach, gap])
+                                                     self._load_prev, p.resolution, self._support_radius, self._support_reach, gap])
             wp.launch(_pinch_candidates, n, inputs=[
                 self._x, self._pinched, self._grabbed, self._ball_c, self._ball_r, self._ball_on,
-                self._pin_count, self._cand_top, k, self.table_z, p.pinch_gap, p.pinch_min_radius])
+                self._pin_count, self._cand_top, self._covered, k, self.table_z, p.pinch_gap, p.pinch_min_radius])
             wp.launch(_grip_state, 1, inputs=[
-                self._pin_count, self._cand_top, self._resist, self._grip_mu, self._finger_force, self._slipped,
+                self._pin_count, self._cand_top, self._resist, self._grip_mu, self._grip_top, self._finger_force,
+                self._slipped,
                 self._ball_c, self._ball_r, self._ball_on, k, self.table_z, p.pinch_gap, p.finger_friction,
                 p.table_friction, p.self_friction, r_c + 0.5 * gap])
             wp.launch(_predict, n, inputs=[
                 self._x, self._v, self._x_prev, self._inv_m, self._w, self._pinched, self._grabbed,
                 self._grab_target, self._depth_table, self._depth_ball, self._depth_self, self._ball_c,
                 self._ball_v, self._ball_r, self._ball_on, self._sub_dt, self._pin_count, self._cand_top,
-                self._slipped, k, n_sub - k,
+                self._slipped, self._anchored, self._grip_top, self._pin_tether_to, self._pin_tether_len,
+                self._covered, self._taut, k, n_sub - k,
                 p.gravity, p.damping, p.max_speed, self.table_z, r_c, p.pinch_gap, p.pinch_min_radius,
                 p.pinch_release_factor, gap])
             for it in range(p.iterations):
@@ -852,15 +948,18 @@ class WarpCloth:
                 wp.launch(_collide, n, inputs=[
                     self._x, self._w, self._depth_table, self._depth_ball, self._depth_self, self._ball_c,
                     self._ball_r, self._ball_on, self._supports, self._tether_to, self._tether_len,
-                    self._pin_tether_to, self._pin_tether_len, self._texture, self._resist, k, self.table_z, r_c,
-                    gap, self._support_radius, int(it == 0), abs(p.gravity), p.table_friction, p.self_friction])
+                    self._pin_tether_to, self._pin_tether_len, self._texture, k, self.table_z, r_c, gap,
+                    self._support_radius])
             wp.launch(_friction_velocity, n, inputs=[
                 self._x, self._v, self._x_prev, self._w, self._depth_table, self._depth_ball,
                 self._depth_self, self._covered, self._ball_c, self._ball_v, self._ball_r, self._sub_dt,
-                self._slipped, k, p.table_friction, p.finger_friction, p.self_friction, p.max_speed])
+                self._slipped, self._pin_count, self._resist, self._tether_to, self._tether_len,
+                self._pin_tether_to, self._pin_tether_len, self._texture, k, p.table_friction, p.finger_friction,
+                p.self_friction, p.max_speed, abs(p.gravity), self.table_z, r_c])
             wp.launch(_pinch_tethers, n, inputs=[self._pinched, self._pin_count, self._rest_wp, self._pin_tether_to,
                                                  self._pin_tether_len, n, _TETHER_SLACK])
             wp.launch(_roll_pinch_count, 1, inputs=[self._pin_count, self._cand_top, self._resist])
+            wp.launch(_taut_edges, n, inputs=[self._x, self._taut, p.resolution, _ANCHOR_TAUT * p.spacing])
 
     # ------------------------------------------------------------------ checks
     def health(self) -> str | None:

@@ -9,7 +9,8 @@ cloth:                       # backends/sapien/cloth.py ClothParams
   resolution: 40
   mass_kg: 0.1
   table_friction: 0.9
-  finger_friction: 1.0
+  finger_friction: 1.05      # grip headroom (1.05 - 0.9) x finger_force: see ClothParams
+  finger_force: 4.0          # N, keep equal to press.press_force (the cloth cannot measure it)
 crumple:                     # how the simulated operator moves the cloth (step 3)
   grasp_radius_m: 0.012
   drop_height_m: 0.02
