@@ -9,7 +9,8 @@ every simulator.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Iterator
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -50,6 +51,25 @@ class CrumpleStyle:
 
 
 @dataclass(frozen=True)
+class CrumpleMotion:
+    """How the simulated operator moves a grasped patch of cloth (step 3)."""
+
+    grasp_radius_m: float = 0.012  # vertices within this radius of the grasp point are held
+    lift_s: float = 0.5
+    carry_s: float = 0.6
+    lower_s: float = 0.4
+    drop_height_m: float = 0.02  # released this high above the table
+    dt: float | None = None  # s per step of the moved patch; None: the backend's (SAPIEN
+    # 1/60 s; PyBullet's cloth always steps at backend.cloth.dt)
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not (value is None and f.name == "dt") and not value > 0:
+                raise ValueError(f"backend.crumple.{f.name} must be positive, got {value}")
+
+
+@dataclass(frozen=True)
 class PickLiftDrop:
     """grasp: where to grab, in cloth coordinates (s, t) in [0, 1]^2 of the flat grid
     (s along its columns, t along its rows, which lie along the base x and y axes when
@@ -76,3 +96,36 @@ def plan_crumple(style: CrumpleStyle, rng: np.random.Generator) -> list[PickLift
             )
         )
     return moves
+
+
+def grasped_vertices(positions: np.ndarray, grid_n: int, move: PickLiftDrop, radius_m: float) -> np.ndarray:
+    """Indices of the cloth vertices a hand grabbing at `move.grasp` holds: those within
+    `radius_m` (horizontally) of the grid vertex nearest the grasp, at least that one.
+    `positions` are the (n*n, 3) vertices of an n x n grid, row by row."""
+    s, t = move.grasp
+    target = round(t * (grid_n - 1)) * grid_n + round(s * (grid_n - 1))
+    near = np.linalg.norm(positions[:, :2] - positions[target, :2], axis=1) <= radius_m
+    return np.flatnonzero(near) if near.any() else np.array([target])
+
+
+def pick_lift_drop_path(start: np.ndarray, move: PickLiftDrop, drop_z: float, motion: CrumpleMotion,
+                        dt: float) -> Iterator[tuple[np.ndarray, np.ndarray, bool]]:
+    """The grasped point(s) along lift, carry, lower: yields, every `dt`, (where the hand
+    holds them, their velocity, whether a leg ended here). `start` is (3,) or (k, 3);
+    the lowered position has z = `drop_z`. Each leg is a smoothstep (no jerk at its ends)."""
+    start = np.asarray(start, float)
+    lift = np.array([0.0, 0.0, move.lift_m])
+    carry = np.array([move.carry_xy[0], move.carry_xy[1], 0.0])
+    lowered = start + carry
+    lowered[..., 2] = drop_z
+    path = [(start + lift, motion.lift_s), (start + lift + carry, motion.carry_s), (lowered, motion.lower_s)]
+    position = start
+    for goal, duration in path:
+        steps = max(1, math.ceil(duration / dt))
+        prev = position
+        for k in range(1, steps + 1):
+            a = k / steps
+            here = position + a * a * (3 - 2 * a) * (goal - position)
+            yield here, (here - prev) / dt, k == steps
+            prev = here
+        position = goal

@@ -1,5 +1,6 @@
 """Hand-eye calibration: the solver on exact synthetic data, its refusals, and the whole
-procedure on the SAPIEN workcell (views rendered, corners found, mounting recovered)."""
+procedure on the SAPIEN and PyBullet workcells (views rendered, corners found, mounting
+recovered)."""
 
 from __future__ import annotations
 
@@ -92,17 +93,24 @@ def run_cli(module: str, *args: str, timeout: int = 600) -> subprocess.Completed
                           timeout=timeout)
 
 
-def test_calibration_on_sapien_end_to_end_then_a_trial_uses_the_file(tmp_path):
-    done = run_cli("flatten.calibrate", "backend=sapien", "calibration.n_views=12", f"out={tmp_path}")
+def calibrate_and_check(backend: str, out, n_views: int = 12) -> dict:
+    """`python -m flatten.calibrate` on a simulated backend; the mounting it writes is
+    within 2 mm / 0.5 deg of the truth and moves a pixel's table point by < 3 mm."""
+    done = run_cli("flatten.calibrate", f"backend={backend}", f"calibration.n_views={n_views}", f"out={out}")
     assert done.returncode == 0, done.stderr[-2000:]
     summary = yaml.safe_load(done.stdout.strip().splitlines()[-1])
-    print("calibration:", summary)
-    written = yaml.safe_load((tmp_path / "hand_eye.yaml").read_text())
+    print(f"calibration on {backend}:", summary)
+    written = yaml.safe_load((out / "hand_eye.yaml").read_text())
     assert written["n_views"] >= 10 and written["method"] == "park"
     assert written["error_vs_truth"]["translation_mm"] < 2.0
     assert written["error_vs_truth"]["rotation_deg"] < 0.5
     assert written["error_vs_truth"]["chain_error_mm"] < 3.0
     assert written["reprojection_px"]["max"] < 1.0
+    return written
+
+
+def test_calibration_on_sapien_end_to_end_then_a_trial_uses_the_file(tmp_path):
+    calibrate_and_check("sapien", tmp_path)
     run_dir = tmp_path / "run"
     done = run_cli("flatten.run", "protocol=quick", "protocol.max_steps=1", f"calibration=file:{tmp_path / 'hand_eye.yaml'}",
                    f"hydra.run.dir={run_dir}")
@@ -110,6 +118,24 @@ def test_calibration_on_sapien_end_to_end_then_a_trial_uses_the_file(tmp_path):
     record = yaml.safe_load((run_dir / "results.json").read_text())
     assert record["config"]["calibration"].startswith("file:")
     assert record["steps"] == 1
+
+
+def test_calibration_on_pybullet_end_to_end_and_the_file_drives_the_chain(tmp_path):
+    pytest.importorskip("pybullet")
+    from backends.pybullet.workcell import PyBulletConfig, PyBulletWorkcell
+    from flatten import robot_model
+    from flatten.operators import CrumpleStyle
+
+    calibrate_and_check("pybullet", tmp_path)
+    # observe() builds base_T_cam from the arm's pose and the calibration in use (the paper's chain)
+    measured = load_hand_eye(tmp_path / "hand_eye.yaml")
+    with PyBulletWorkcell(PyBulletConfig(), CrumpleStyle(name="test")) as cell:
+        cell.tool_T_cam = measured
+        frame = cell.observe()
+        np.testing.assert_allclose(frame.base_T_cam, cell.arm.tool_pose() @ measured, atol=1e-9)
+        assert np.linalg.norm(frame.base_T_cam[:3, 3] - cell.scene.base_T_cam()[:3, 3]) < 2e-3
+        cell.tool_T_cam = robot_model.tool_T_cam() @ pose(rot_z(0.1), [0.01, 0.0, 0.0])  # a wrong mounting shows
+        assert np.linalg.norm(cell.observe().base_T_cam[:3, 3] - cell.scene.base_T_cam()[:3, 3]) > 9e-3
 
 
 def test_calibrate_refuses_bad_parameters_in_one_line():

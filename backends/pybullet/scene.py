@@ -7,7 +7,10 @@ table top is the plane z = `table_top_z`. The camera is the URDF link `camera_op
 (GL camera = OpenCV camera rotated pi about x) and returns depth in metres along the
 optical axis, linearised from the z-buffer, NaN where nothing was hit. Intrinsics come
 from the projection matrix: fy = P11 H / 2, fx = P00 W / 2, and the principal point at
-W/2 - 0.5, H/2 - 0.5 (TinyRenderer samples pixel centres; checked by the tests).
+(W/2, H/2 - 1): TinyRenderer samples each pixel at its corner, not its centre, and flips
+the rows, so its image sits half a pixel right and half a pixel up of the centre-sampled
+pinhole (measured with markers and the chessboard's outline, at 720x720, 640x480 and
+641x481; tests/test_pybullet_calibration.py checks it).
 """
 
 from __future__ import annotations
@@ -49,6 +52,13 @@ class SceneConfig:
     far: float = 4.0
     robot_urdf: str | None = None  # default: robot_model.panda_finger_urdf()
     q_init: np.ndarray = field(default_factory=lambda: robot_model.Q_READY.copy())
+
+
+def _quaternion(R: np.ndarray) -> list[float]:
+    """(x, y, z, w) of a rotation matrix (Bullet's order)."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(np.asarray(R, float)).as_quat().tolist()
 
 
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -97,6 +107,7 @@ class BulletScene:
         c.setJointMotorControlArray(self.robot, self.joints, p.VELOCITY_CONTROL, forces=[0.0] * len(self.joints))
         self.set_q(cfg.q_init)
         self.cloth_body: int | None = None
+        self.markers: list[int] = []  # visual-only bodies: chessboard, test markers
         aspect = cfg.width / cfg.height
         self.projection = c.computeProjectionMatrixFOV(cfg.fovy_deg, aspect, cfg.near, cfg.far)
 
@@ -174,7 +185,7 @@ class BulletScene:
         cfg = self.config
         P = np.reshape(self.projection, (4, 4)).T  # column-major -> row-major
         return Intrinsics(cfg.width, cfg.height, float(P[0, 0] * cfg.width / 2), float(P[1, 1] * cfg.height / 2),
-                          cfg.width / 2 - 0.5, cfg.height / 2 - 0.5)
+                          cfg.width / 2, cfg.height / 2 - 1.0)
 
     def base_T_cam(self) -> np.ndarray:
         return self.link_pose(self.camera_link)
@@ -197,6 +208,46 @@ class BulletScene:
                                   specularColor=[0.02, 0.02, 0.02])
         self.cloth_body = c.createMultiBody(0, -1, vis, [0, 0, 0])
         return self.cloth_body
+
+    def remove_cloth_mesh(self) -> None:
+        if self.cloth_body is not None:
+            self.client.removeBody(self.cloth_body)
+            self.cloth_body = None
+
+    def add_chessboard(self, board, base_T_board: np.ndarray) -> list[int]:
+        """A printed chessboard (visual only: a 1 mm white plate, black squares on it) lying
+        at `base_T_board` (board z points into the board; the plate's top face is the board
+        plane z = 0). `board` is a `flatten.calibration.Chessboard`. Returns the body ids."""
+        c = self.client
+        x0, y0, x1, y1 = board.extent()
+        R, t = base_T_board[:3, :3], base_T_board[:3, 3]
+        orientation = _quaternion(R)
+
+        def box(centre_board, half, rgb) -> int:
+            vis = c.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=list(rgb) + [1.0],
+                                      specularColor=[0.0, 0.0, 0.0])
+            return c.createMultiBody(0, -1, vis, (R @ np.asarray(centre_board) + t).tolist(), orientation)
+
+        bodies = [box([(x0 + x1) / 2, (y0 + y1) / 2, 0.0005], [(x1 - x0) / 2, (y1 - y0) / 2, 0.0005],
+                      (0.95, 0.95, 0.95))]
+        half = board.square_m / 2
+        for cx, cy in board.dark_squares():
+            bodies.append(box([cx, cy, -0.00005], [half, half, 0.00005], (0.03, 0.03, 0.03)))
+        self.markers.extend(bodies)
+        return bodies
+
+    def add_marker(self, position, radius: float = 0.004, rgb=(0.9, 0.1, 0.1)) -> int:
+        """A visual-only sphere (tests: where does a known 3D point land in the image?)."""
+        c = self.client
+        vis = c.createVisualShape(p.GEOM_SPHERE, radius=radius, rgbaColor=list(rgb) + [1.0])
+        body = c.createMultiBody(0, -1, vis, [float(v) for v in position])
+        self.markers.append(body)
+        return body
+
+    def clear_markers(self) -> None:
+        for body in self.markers:
+            self.client.removeBody(body)
+        self.markers.clear()
 
     def capture(self) -> tuple[Frame, np.ndarray]:
         """Render the eye-in-hand camera: the Frame and the segmentation buffer (body ids)."""

@@ -12,34 +12,30 @@ nodes (smooth normals, so wrinkles show as shading in the TinyRenderer).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from flatten import robot_model
-from flatten.cli import UsageError, dataclass_from
-from flatten.hal import Frame, Workcell
-from flatten.operators import CrumpleStyle, PickLiftDrop, plan_crumple
+from flatten.cli import UsageError
+from flatten.operators import (
+    CrumpleMotion,
+    CrumpleStyle,
+    PickLiftDrop,
+    grasped_vertices,
+    pick_lift_drop_path,
+)
+from flatten.sim_arm import (
+    ArmConfig,
+    PressDragConfig,
+    SimulatedWorkcell,
+    backend_config_from,
+    check_override_keys,
+    tuples,
+)
 
 from .cloth import BulletCloth, BulletClothParams
-
-
-@dataclass(frozen=True)
-class CrumpleMotion:
-    """How the simulated operator moves a grasped patch of cloth (step 3); the cloth's
-    own time step is used."""
-
-    grasp_radius_m: float = 0.012  # nodes within this radius of the grasp point are held
-    lift_s: float = 0.5
-    carry_s: float = 0.6
-    lower_s: float = 0.4
-    drop_height_m: float = 0.02  # released this high above the table
-
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            if not getattr(self, f.name) > 0:
-                raise ValueError(f"backend.crumple.{f.name} must be positive, got {getattr(self, f.name)}")
 
 
 @dataclass(frozen=True)
@@ -49,32 +45,23 @@ class PyBulletConfig:
     cloth_every: int = 2  # arm physics steps (1/480 s) per cloth step
     visual_lift_m: float = 0.001  # the visual proxy is drawn this far above the nodes
     cloth: BulletClothParams = field(default_factory=BulletClothParams)
-    crumple: CrumpleMotion = field(default_factory=CrumpleMotion)
+    crumple: CrumpleMotion = field(default_factory=CrumpleMotion)  # steps at cloth.dt
     scene: dict[str, Any] = field(default_factory=dict)  # SceneConfig overrides
     arm: dict[str, Any] = field(default_factory=dict)  # ArmConfig overrides
     press: dict[str, Any] = field(default_factory=dict)  # PressDragConfig overrides
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> PyBulletConfig:
-        values = dict(values)
-        nested = {
-            "cloth": dataclass_from(BulletClothParams, values.pop("cloth", {}) or {}, "backend.cloth"),
-            "crumple": dataclass_from(CrumpleMotion, values.pop("crumple", {}) or {}, "backend.crumple"),
-        }
-        config = dataclass_from(cls, values, "backend")
-        config = replace(config, **nested)
+        config = backend_config_from(cls, values, {"cloth": BulletClothParams, "crumple": CrumpleMotion})
         if isinstance(config.cloth_every, bool) or not isinstance(config.cloth_every, int) or config.cloth_every < 1:
             raise UsageError(f"backend.cloth_every must be an integer >= 1, got {config.cloth_every!r}")
         if not 0 <= config.visual_lift_m < 0.01:
             raise UsageError(f"backend.visual_lift_m must be in [0, 0.01), got {config.visual_lift_m!r}")
-        from .arm import ArmConfig, PressDragConfig
+        if config.crumple.dt is not None:
+            raise UsageError("backend.crumple.dt is not used on pybullet: the cloth steps at backend.cloth.dt")
         from .scene import SceneConfig
 
-        for key, target in (("scene", SceneConfig), ("arm", ArmConfig), ("press", PressDragConfig)):
-            allowed = {f.name for f in fields(target)}
-            unknown = sorted(set(getattr(config, key)) - allowed)
-            if unknown:
-                raise UsageError(f"unknown key backend.{key}.{unknown[0]}; it takes: {', '.join(sorted(allowed))}")
+        check_override_keys(config, {"scene": SceneConfig, "arm": ArmConfig, "press": PressDragConfig})
         scene_dt = float(config.scene.get("timestep", SceneConfig.timestep))
         if not math.isclose(scene_dt * config.cloth_every, config.cloth.dt, rel_tol=1e-6):
             raise UsageError(f"backend.cloth.dt ({config.cloth.dt:.6g} s) must equal backend.scene.timestep x "
@@ -82,20 +69,16 @@ class PyBulletConfig:
         return config
 
 
-def _tuples(d: dict[str, Any]) -> dict[str, Any]:
-    return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
-
-
-class PyBulletWorkcell(Workcell):
+class PyBulletWorkcell(SimulatedWorkcell):
     def __init__(self, config: PyBulletConfig, operator: CrumpleStyle) -> None:
-        from .arm import ArmConfig, BulletArm, PressDragConfig
+        from .arm import PRESS_DEFAULTS, BulletArm
         from .scene import BulletCamera, BulletScene, SceneConfig
 
         self.config = config
         self.operator = operator
-        self.scene = scene = BulletScene(SceneConfig(**_tuples(config.scene)))
+        self.scene = scene = BulletScene(SceneConfig(**tuples(config.scene)))
         try:
-            arm = BulletArm(scene, ArmConfig(**_tuples(config.arm)), PressDragConfig(**config.press))
+            arm = BulletArm(scene, ArmConfig(**tuples(config.arm)), PressDragConfig(**(PRESS_DEFAULTS | config.press)))
             arm.reset()
             sc = scene.config
             self.cloth = BulletCloth(config.cloth, center_xy=config.cloth_center_xy, table_z=scene.table_top_z,
@@ -106,14 +89,18 @@ class PyBulletWorkcell(Workcell):
         arm.add_step_hook(self._step_cloth, every=config.cloth_every)
         camera = BulletCamera(scene, before_capture=self._draw_cloth)
         self._cloth_body: int | None = None
+        self._calibrating = False
         super().__init__(camera=camera, arm=arm, tool_T_cam=robot_model.tool_T_cam(),
                          table_z=scene.table_top_z, name="pybullet")
 
     # --- coupling --------------------------------------------------------------------
     def _step_cloth(self, t: float, ball: np.ndarray, ball_velocity: np.ndarray) -> None:
-        self.cloth.step(ball, ball_velocity)
+        if not self._calibrating:
+            self.cloth.step(ball, ball_velocity)
 
     def _draw_cloth(self) -> None:
+        if self._calibrating:
+            return
         x = self.cloth.positions()
         if not np.isfinite(x).all():  # a broken cloth: draw what is left (health() reports it)
             x = np.nan_to_num(x, nan=0.0, posinf=0.0, neginf=0.0)
@@ -121,59 +108,43 @@ class PyBulletWorkcell(Workcell):
         self._cloth_body = self.scene.set_cloth_mesh(x, self.cloth.faces(), self.config.cloth_rgb)
 
     # --- protocol steps --------------------------------------------------------------
-    def make_flat(self) -> None:
-        self.cloth.reset_flat()
-        self.arm.reset()
-
-    def make_wrinkles(self, rng: np.random.Generator) -> None:
-        for move in plan_crumple(self.operator, rng):
-            self.pick_lift_drop(move)
-            if self.health():
-                return
-
     def pick_lift_drop(self, move: PickLiftDrop) -> None:
         """Grab the patch at `move.grasp`, lift, carry, lower, release, settle (cloth only;
-        the arm waits at the observe pose, as the operator's hands do the work)."""
+        the arm waits at the observe pose, as the operator's hands do the work). The held
+        nodes move as one anchor at their mean."""
         m, cloth = self.config.crumple, self.cloth
-        dt = cloth.params.dt
         x = cloth.positions()
-        n = cloth.grid_shape[0]
-        s, t = move.grasp
-        target = int(round(t * (n - 1))) * n + int(round(s * (n - 1)))
-        near = np.linalg.norm(x[:, :2] - x[target, :2], axis=1) <= m.grasp_radius_m
-        ids = np.flatnonzero(near) if near.any() else np.array([target])
+        ids = grasped_vertices(x, cloth.grid_shape[0], move, m.grasp_radius_m)
         start = x[ids].mean(axis=0)
-        lift = np.array([0.0, 0.0, move.lift_m])
-        carry = np.array([move.carry_xy[0], move.carry_xy[1], 0.0])
-        lowered = start + carry
-        lowered[2] = self.table_z + m.drop_height_m + (start[2] - x[ids, 2].min())
-        path = [(start + lift, m.lift_s), (start + lift + carry, m.carry_s), (lowered, m.lower_s)]
+        drop_z = self.table_z + m.drop_height_m + (start[2] - x[ids, 2].min())
         position = start
         cloth.grab(ids, position)
-        for goal, duration in path:
-            steps = max(1, math.ceil(duration / dt))
-            prev = position
-            for k in range(1, steps + 1):
-                a = k / steps
-                s_smooth = a * a * (3 - 2 * a)  # smoothstep: no jerk at the ends of a leg
-                here = position + s_smooth * (goal - position)
-                cloth.grab(ids, here, (here - prev) / dt)
-                prev = here
-                cloth.step(force=True)
-            position = goal
-            if cloth.health():
+        for position, velocity, leg_done in pick_lift_drop_path(start, move, drop_z, m, cloth.params.dt):
+            cloth.grab(ids, position, velocity)
+            cloth.step(force=True)
+            if leg_done and cloth.health():
                 cloth.release()
                 return
         cloth.grab(ids, position, np.zeros(3))
         cloth.release()
         cloth.settle(self.operator.settle_s)
 
-    def observe(self) -> Frame:
-        self.arm.home()
-        return self.camera.capture()
+    def show_chessboard(self, board) -> np.ndarray:
+        """Takes the cloth out of view and lays the board flat, face up, under the observe
+        pose (board x along base x, z down). The cloth is neither drawn nor stepped while
+        calibrating."""
+        from flatten.geometry import pose, rot_x
+
+        self._calibrating = True
+        self.scene.remove_cloth_mesh()
+        self._cloth_body = None
+        centre = np.array([*self.config.cloth_center_xy, self.table_z + 0.001])
+        base_T_board = pose(rot_x(np.pi), centre - rot_x(np.pi) @ board.center())
+        self.scene.add_chessboard(board, base_T_board)
+        return base_T_board
 
     def health(self) -> str | None:
-        return self.cloth.health()
+        return None if self._calibrating else self.cloth.health()
 
     def ground_truth(self) -> dict[str, Any]:
         """The cloth mesh (base frame) and, after a capture, the exact cloth mask of that

@@ -9,34 +9,33 @@ vertices into a render mesh first.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from flatten import robot_model
-from flatten.cli import UsageError, dataclass_from
-from flatten.hal import BackendError, Workcell
-from flatten.operators import CrumpleStyle, PickLiftDrop, plan_crumple
+from flatten.cli import UsageError
+from flatten.hal import BackendError
+from flatten.operators import (
+    CrumpleMotion,
+    CrumpleStyle,
+    PickLiftDrop,
+    grasped_vertices,
+    pick_lift_drop_path,
+)
+from flatten.sim_arm import (
+    ArmConfig,
+    PressDragConfig,
+    SimulatedWorkcell,
+    backend_config_from,
+    check_override_keys,
+    tuples,
+)
 
 from .cloth import ClothParams, Finger, WarpCloth
 
-
-@dataclass(frozen=True)
-class CrumpleMotion:
-    """How the simulated operator moves a grasped patch of cloth (step 3)."""
-
-    grasp_radius_m: float = 0.012  # vertices within this radius of the grasp point are held
-    lift_s: float = 0.5
-    carry_s: float = 0.6
-    lower_s: float = 0.4
-    drop_height_m: float = 0.02  # released this high above the table
-    dt: float = 1.0 / 60.0
-
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            if not getattr(self, f.name) > 0:
-                raise ValueError(f"backend.crumple.{f.name} must be positive, got {getattr(self, f.name)}")
+CRUMPLE_DT = 1.0 / 60.0  # s per step of the moved patch unless backend.crumple.dt says otherwise
 
 
 @dataclass(frozen=True)
@@ -52,27 +51,15 @@ class SapienConfig:
     press: dict[str, Any] = field(default_factory=dict)  # PressDragConfig overrides
 
     @classmethod
-    def from_dict(cls, values: dict[str, Any]) -> "SapienConfig":
-        values = dict(values)
-        nested = {
-            "cloth": dataclass_from(ClothParams, values.pop("cloth", {}) or {}, "backend.cloth"),
-            "crumple": dataclass_from(CrumpleMotion, values.pop("crumple", {}) or {}, "backend.crumple"),
-        }
-        config = dataclass_from(cls, values, "backend")
-        config = replace(config, **nested)
+    def from_dict(cls, values: dict[str, Any]) -> SapienConfig:
+        config = backend_config_from(cls, values, {"cloth": ClothParams, "crumple": CrumpleMotion})
         if config.device not in ("cpu", "cuda", "auto") and not config.device.startswith("cuda:"):
             raise UsageError(f"backend.device must be cpu, cuda or auto, got {config.device!r}")
         if config.cloth_every < 1:
             raise UsageError(f"backend.cloth_every must be >= 1, got {config.cloth_every}")
-        # Only check the keys here: these dataclasses live with the simulator imports.
-        from .arm import ArmConfig, PressDragConfig
-        from .scene import SceneConfig
+        from .scene import SceneConfig  # only its keys: the module imports SAPIEN
 
-        for key, target in (("scene", SceneConfig), ("arm", ArmConfig), ("press", PressDragConfig)):
-            allowed = {f.name for f in fields(target)}
-            unknown = sorted(set(getattr(config, key)) - allowed)
-            if unknown:
-                raise UsageError(f"unknown key backend.{key}.{unknown[0]}; it takes: {', '.join(sorted(allowed))}")
+        check_override_keys(config, {"scene": SceneConfig, "arm": ArmConfig, "press": PressDragConfig})
         return config
 
 
@@ -83,11 +70,11 @@ def _check_vulkan(err: Exception) -> BackendError:
     )
 
 
-class SapienWorkcell(Workcell):
+class SapienWorkcell(SimulatedWorkcell):
     def __init__(self, config: SapienConfig, operator: CrumpleStyle) -> None:
         import warp as wp
 
-        from .arm import ArmConfig, PressDragConfig, SapienArm
+        from .arm import SapienArm
         from .scene import SapienCamera, SapienWorkcellScene, SceneConfig
 
         wp.config.log_level = wp.LOG_WARNING  # no banner or module-load lines on the terminal
@@ -100,8 +87,7 @@ class SapienWorkcell(Workcell):
                 raise _check_vulkan(err) from None
             raise
         self.scene = scene
-        arm = SapienArm(scene, ArmConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in config.arm.items()}),
-                        PressDragConfig(**config.press))
+        arm = SapienArm(scene, ArmConfig(**tuples(config.arm)), PressDragConfig(**config.press))
         arm.reset()
         self.cloth = WarpCloth(config.cloth, center_xy=config.cloth_center_xy, table_z=scene.table_top_z,
                                device=config.device)
@@ -126,48 +112,24 @@ class SapienWorkcell(Workcell):
             self.visual.update(self.cloth.positions(), self.cloth.faces())
 
     # --- protocol steps --------------------------------------------------------------
-    def make_flat(self) -> None:
-        self.cloth.reset_flat()
-        self.arm.reset()
-
-    def make_wrinkles(self, rng: np.random.Generator) -> None:
-        for move in plan_crumple(self.operator, rng):
-            self.pick_lift_drop(move)
-            if self.health():
-                return
-
     def pick_lift_drop(self, move: PickLiftDrop) -> None:
         """Grab the patch at `move.grasp`, lift, carry, lower, release, settle (cloth only;
-        the arm waits at the observe pose, as the operator's hands do the work)."""
+        the arm waits at the observe pose, as the operator's hands do the work). The held
+        vertices move rigidly and are laid down flat."""
         m, cloth = self.config.crumple, self.cloth
+        dt = m.dt or CRUMPLE_DT
         x = cloth.positions()
-        n = cloth.grid_shape[0]
-        s, t = move.grasp
-        target_vertex = int(round(t * (n - 1))) * n + int(round(s * (n - 1)))
-        near = np.linalg.norm(x[:, :2] - x[target_vertex, :2], axis=1) <= m.grasp_radius_m
-        ids = np.flatnonzero(near) if near.any() else np.array([target_vertex])
-        start = x[ids].copy()
-        lift = np.array([0.0, 0.0, move.lift_m])
-        carry = np.array([move.carry_xy[0], move.carry_xy[1], 0.0])
+        ids = grasped_vertices(x, cloth.grid_shape[0], move, m.grasp_radius_m)
         drop_z = self.table_z + m.drop_height_m + self.config.cloth.thickness
-        lowered = start + carry
-        lowered[:, 2] = drop_z
-        path = [(start + lift, m.lift_s), (start + lift + carry, m.carry_s), (lowered, m.lower_s)]
-        position = start
-        for goal, duration in path:
-            steps = max(1, math.ceil(duration / m.dt))
-            for k in range(1, steps + 1):
-                a = k / steps
-                s_smooth = a * a * (3 - 2 * a)  # smoothstep: no jerk at the ends of a leg
-                cloth.grab(ids, position + s_smooth * (goal - position))
-                cloth.step(m.dt)
-            position = goal
-            if cloth.health():
+        for position, _, leg_done in pick_lift_drop_path(x[ids].copy(), move, drop_z, m, dt):
+            cloth.grab(ids, position)
+            cloth.step(dt)
+            if leg_done and cloth.health():
                 cloth.release()
                 return
         cloth.release()
-        for _ in range(max(1, math.ceil(self.operator.settle_s / m.dt))):
-            cloth.step(m.dt)
+        for _ in range(max(1, math.ceil(self.operator.settle_s / dt))):
+            cloth.step(dt)
 
     def show_chessboard(self, board) -> np.ndarray:
         """Takes the cloth off the table and lays the board flat, face up, under the observe
@@ -180,9 +142,6 @@ class SapienWorkcell(Workcell):
         self.scene.add_chessboard(board, base_T_board)
         self._calibrating = True
         return base_T_board
-
-    def true_tool_T_cam(self) -> np.ndarray:
-        return robot_model.tool_T_cam()
 
     def health(self) -> str | None:
         return None if self._calibrating else self.cloth.health()

@@ -1,19 +1,29 @@
-"""The SAPIEN workcell as the procedure uses it: arm + Warp cloth + camera, end to end."""
+"""The simulated workcells as the procedure uses them: arm + cloth + camera, end to end, the
+same physical checks on every backend (SAPIEN + Warp cloth, PyBullet + Bullet cloth)."""
 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
 import numpy as np
 import pytest
+from conftest import REPO
 from hydra import compose, initialize_config_dir
 
-from backends.registry import make_workcell
+from backends.registry import check_backend_config, make_workcell
 from flatten import robot_model
+from flatten.cli import UsageError
 from flatten.config import CONF_DIR, TrialSpec
-from flatten.geometry import depth_at, direction_to_base, invert, pixel_to_base, transform
+from flatten.geometry import (
+    depth_at,
+    direction_to_base,
+    invert,
+    pixel_to_base,
+    transform,
+)
 from flatten.metrics import coverage
 from flatten.operators import CrumpleStyle, PickLiftDrop
 from flatten.policies import make_policy
@@ -21,20 +31,20 @@ from flatten.procedure import ProtocolParams, run_trial
 from flatten.run import run_job
 from flatten.segmentation import SegmentParams, segment_cloth
 
-from conftest import REPO
-
 STYLE = CrumpleStyle(name="test", picks=(1, 1))
+BACKENDS = ["sapien", "pybullet"]
+slow = pytest.mark.slow
 
 
-def compose_config(*overrides: str):
+def compose_config(backend: str, *overrides: str):
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return compose("config", overrides=["protocol=quick", *overrides])
+        return compose("config", overrides=[f"backend={backend}", "protocol=quick", *overrides])
 
 
-@pytest.fixture(scope="module")
-def cell():
-    spec = TrialSpec.from_config(compose_config())
-    with make_workcell("sapien", spec.backend_config, STYLE) as workcell:
+@pytest.fixture(scope="module", params=BACKENDS)
+def cell(request):
+    spec = TrialSpec.from_config(compose_config(request.param))
+    with make_workcell(request.param, spec.backend_config, STYLE) as workcell:
         yield workcell
 
 
@@ -42,12 +52,17 @@ def top_area(cell) -> float:
     return cell.cloth.coverage_area()
 
 
+def drawn_surface(cell) -> np.ndarray:
+    """The cloth's vertices as the camera sees them (PyBullet draws its proxy a little higher)."""
+    return cell.cloth.positions() + [0.0, 0.0, getattr(cell.config, "visual_lift_m", 0.0)]
+
+
 def test_pixel_to_base_chain_within_3_mm(cell):
     cell.make_flat()
     frame = cell.observe()
     base_T_cam = cell.arm.tool_pose() @ cell.tool_T_cam  # the chain of the paper
     np.testing.assert_allclose(base_T_cam, frame.base_T_cam, atol=1e-6)
-    vertices = cell.cloth.positions()
+    vertices = drawn_surface(cell)
     rng = np.random.default_rng(0)
     errors_plane, errors_depth = [], []
     for i in rng.choice(len(vertices), 25, replace=False):
@@ -58,7 +73,7 @@ def test_pixel_to_base_chain_within_3_mm(cell):
                                    depth_at(frame.depth, tuple(pixel), window=0))
         errors_plane.append(np.linalg.norm((on_plane - true_point)[:2]))
         errors_depth.append(np.linalg.norm(with_depth - true_point))
-    print(f"pixel->base error: table plane max {1e3 * max(errors_plane):.2f} mm, "
+    print(f"{cell.name}: pixel->base error: table plane max {1e3 * max(errors_plane):.2f} mm, "
           f"depth max {1e3 * max(errors_depth):.2f} mm")
     assert max(errors_plane) < 0.003
     assert max(errors_depth) < 0.003
@@ -66,6 +81,7 @@ def test_pixel_to_base_chain_within_3_mm(cell):
 
 def test_drag_stretches_locally_and_the_ball_does_not_sink(cell):
     cell.make_flat()
+    cell.observe()
     d = 0.08
     x0 = cell.cloth.positions()
     # Near the edge, dragged inwards: a flat, nearly inextensible cloth pulled outwards
@@ -84,7 +100,7 @@ def test_drag_stretches_locally_and_the_ball_does_not_sink(cell):
             # how far the ball's bottom lies below the top of that cloth
             sink.append(x[near, 2].max() + cell.config.cloth.thickness / 2 - (ball[2] - robot_model.BALL_RADIUS))
 
-    cell.arm.add_step_hook(watch, every=10)
+    cell.arm.add_step_hook(watch, every=cell.config.cloth_every)
     try:
         result = cell.arm.press_drag(start, direction, d)
     finally:
@@ -93,7 +109,7 @@ def test_drag_stretches_locally_and_the_ball_does_not_sink(cell):
     x1 = cell.cloth.positions()
     moved = (x1[under] - x0[under])[:, :2] @ direction[:2]
     centroid = np.linalg.norm((x1.mean(axis=0) - x0.mean(axis=0))[:2])
-    print(f"drag d={d}: nodes under the finger moved {moved.min():.4f}..{moved.max():.4f} m, "
+    print(f"{cell.name}: drag d={d}: nodes under the finger moved {moved.min():.4f}..{moved.max():.4f} m, "
           f"centroid {centroid:.4f} m, deepest sink {1e3 * max(sink):.2f} mm, peak force "
           f"{result.max_normal_force:.1f} N")
     assert moved.min() >= 0.8 * d
@@ -108,17 +124,17 @@ def test_unfolding_a_folded_corner_raises_coverage(cell):
     # The operator folds the corner nearest the robot's left over onto the cloth.
     cell.pick_lift_drop(PickLiftDrop(grasp=(0.0, 0.0), lift_m=0.06, carry_xy=(0.12, 0.12)))
     folded = top_area(cell)
+    assert cell.health() is None
     assert folded < 0.93 * flat
     frame = cell.observe()
-    mask = segment_cloth(frame.rgb)
-    before = coverage(mask)
+    before = coverage(segment_cloth(frame.rgb))
     # Press on the folded-over flap and drag it back out towards where the corner was.
     corner = cell.cloth.positions()[0]
     start = corner[:2] - 0.015 * np.array([1.0, 1.0]) / np.sqrt(2)
     cell.arm.press_drag(np.r_[start, 0.0], np.array([-1.0, -1.0, 0.0]) / np.sqrt(2), 0.12)
     after_area = top_area(cell)
     after = coverage(segment_cloth(cell.observe().rgb))
-    print(f"corner fold: area flat {flat:.4f}, folded {folded:.4f}, after the drag {after_area:.4f} m^2; "
+    print(f"{cell.name}: corner fold: area flat {flat:.4f}, folded {folded:.4f}, after the drag {after_area:.4f} m^2; "
           f"image coverage {before:.3f} -> {after:.3f}")
     assert after_area > folded + 0.3 * (flat - folded)
     assert after > before
@@ -144,14 +160,63 @@ def test_a_blown_up_cloth_ends_the_trial_with_a_reason(cell):
     assert result.steps == 0 and not result.success
     cell.make_flat()
     assert cell.health() is None
+    # a cloth flung far away is caught too
+    x = cell.cloth.positions()
+    x[7] += [3.0, 0.0, 0.0]
+    cell.cloth.set_positions(x)
+    assert "blew up" in cell.health() or "over-stretched" in cell.health()
+    cell.make_flat()
 
 
-@pytest.mark.parametrize("method", ["proposed", "random", "heuristic"])
-def test_quick_trial_end_to_end(method, tmp_path):
-    cfg = compose_config(f"method={method}", "operator=gentle", "trial=1")
+def test_direction_to_base_matches_the_camera(cell):
+    frame = cell.observe()
+    # Image "up" (-v) is +x in the base frame at the observe pose.
+    d = direction_to_base((360.0, 360.0), (0.0, -1.0), frame.intrinsics, frame.base_T_cam, cell.table_z)
+    np.testing.assert_allclose(d, [1.0, 0.0, 0.0], atol=1e-3)
+
+
+def test_segmentation_matches_the_exact_mask(cell):
+    if cell.name != "pybullet":
+        pytest.skip("only PyBullet's ground truth has the exact mask (its segmentation buffer)")
+    cell.make_flat()
+    frame = cell.observe()
+    exact = cell.ground_truth()["mask"]
+    mask = segment_cloth(frame.rgb)
+    iou = (mask & exact).sum() / (mask | exact).sum()
+    print(f"flat cloth: segmentation IoU {iou:.4f}, coverage {coverage(mask):.3f}")
+    assert iou > 0.98
+    # the cloth is 0.35 m square, the view 2 * 0.45 tan(30 deg) = 0.52 m wide
+    assert abs(exact.mean() - (0.35 / (2 * 0.45 * np.tan(np.pi / 6))) ** 2) < 0.02
+
+
+def test_pybullet_config_errors_name_the_key():
+    values = TrialSpec.from_config(compose_config("pybullet")).backend_config
+    check_backend_config("pybullet", values)
+    for change, message in [
+        ({"cloth": {"resolution": 0}}, "backend.cloth.resolution must be >= 2"),
+        ({"cloth": {"nope": 1}}, "unknown key backend.cloth.nope"),
+        ({"cloth": {"dt": 0.01}}, "backend.cloth.dt must be <= 1/200 s"),
+        ({"scene": {"nope": 1}}, "unknown key backend.scene.nope"),
+        ({"press": {"nope": 1}}, "unknown key backend.press.nope"),
+        ({"cloth_every": 0}, "backend.cloth_every must be an integer >= 1"),
+        ({"crumple": {"dt": 0.01}}, "backend.crumple.dt is not used on pybullet"),
+    ]:
+        with pytest.raises(UsageError, match=message.replace(".", r"\.")) as err:
+            check_backend_config("pybullet", values | change)
+        assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize(("backend", "method"), [
+    ("sapien", "proposed"), ("sapien", "random"), ("sapien", "heuristic"),
+    ("pybullet", "proposed"), pytest.param("pybullet", "random", marks=slow),
+    pytest.param("pybullet", "heuristic", marks=slow)])
+def test_quick_trial_end_to_end(backend, method, tmp_path):
+    cfg = compose_config(backend, f"method={method}", "operator=gentle", "trial=1")
     record = run_job(cfg, tmp_path)
     saved = json.loads((tmp_path / "results.json").read_text())
-    assert saved["method"] == method and saved["backend"] == "sapien"
+    print(f"{backend} {method}: {saved['steps']} steps, {saved['stop_reason']}, R {saved['relative_coverage']}, "
+          f"{saved['wall_time_s']:.1f} s")
+    assert saved["method"] == method and saved["backend"] == backend
     for key in ("full_coverage", "initial_coverage", "coverage", "steps", "success", "stop_reason",
                 "wall_time_s", "actions", "seed", "operator", "trial"):
         assert key in saved
@@ -164,22 +229,28 @@ def test_quick_trial_end_to_end(method, tmp_path):
     assert record["steps"] == saved["steps"]
 
 
-def test_same_trial_twice_gives_the_same_results(tmp_path):
-    cfg = compose_config("method=random", "operator=moderate", "trial=2")
+# PyBullet: two moves of the operator and one drag (every simulator path, half the time of 3 steps)
+@pytest.mark.parametrize(("backend", "overrides"), [
+    ("sapien", ()), pytest.param("pybullet", ("protocol.max_steps=1",), marks=slow)])
+def test_same_trial_twice_gives_the_same_results(backend, overrides, tmp_path):
+    cfg = compose_config(backend, "method=random", "operator=moderate", "trial=2", *overrides)
     a = run_job(cfg, tmp_path / "a")
     b = run_job(cfg, tmp_path / "b")
     for record in (a, b):
         record.pop("wall_time_s")
-    assert a == b
+        if isinstance(record.get("recording"), dict):
+            record["recording"].pop("seconds", None)  # the recorder's wall time
+    assert a["coverage"] and a == b
+
+
+def run_cli(tmp_path, *args, cwd=None, timeout=600, env=None):
+    return subprocess.run([sys.executable, "-m", "flatten.run", *args], check=False, cwd=cwd or tmp_path,
+                          capture_output=True, text=True, timeout=timeout,
+                          env=env or {"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)})
 
 
 def test_cli_runs_a_trial_and_refuses_bad_input(tmp_path):
-    def run(*args):
-        return subprocess.run([sys.executable, "-m", "flatten.run", *args], cwd=tmp_path,
-                              capture_output=True, text=True, timeout=600,
-                              env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)})
-
-    done = run("protocol=quick", "method=heuristic", "trial=0", f"hydra.run.dir={tmp_path / 'run'}")
+    done = run_cli(tmp_path, "protocol=quick", "method=heuristic", "trial=0", f"hydra.run.dir={tmp_path / 'run'}")
     assert done.returncode == 0, done.stderr[-2000:]
     summary = json.loads(done.stdout.strip().splitlines()[-1])
     assert summary["method"] == "heuristic" and (tmp_path / "run" / "results.json").is_file()
@@ -189,36 +260,36 @@ def test_cli_runs_a_trial_and_refuses_bad_input(tmp_path):
         (["protocol.drag_distance_m=-0.1"], "protocol.drag_distance_m must be positive"),
         (["backend.cloth.resolution=0"], "backend.cloth.resolution must be >= 2"),
     ]:
-        done = run(*args)
+        done = run_cli(tmp_path, *args)
         assert done.returncode == 2, (args, done.stderr)
         assert message in done.stderr and len(done.stderr.strip().splitlines()) == 1
         assert not (tmp_path / "outputs").exists()  # nothing left behind
 
 
+def test_cli_runs_a_quick_trial_on_pybullet(tmp_path):
+    done = run_cli(tmp_path, "backend=pybullet", "protocol=quick", "protocol.max_steps=1", "method=heuristic",
+                   "operator=gentle", "trial=0", f"hydra.run.dir={tmp_path / 'run'}")
+    assert done.returncode == 0, done.stderr[-2000:]
+    summary = json.loads(done.stdout.strip().splitlines()[-1])
+    assert summary["backend"] == "pybullet" and (tmp_path / "run" / "results.json").is_file()
+    done = run_cli(tmp_path, "backend=pybullet", "backend.cloth.friction=-1", timeout=120)
+    assert done.returncode == 2
+    assert "backend.cloth.friction must be >= 0" in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+
+
 def test_missing_vulkan_driver_is_a_one_line_error(tmp_path):
-    done = subprocess.run(
-        [sys.executable, "-m", "flatten.run", "protocol=quick", f"hydra.run.dir={tmp_path}"],
-        cwd=REPO, capture_output=True, text=True, timeout=300,
-        env={"VK_ICD_FILENAMES": str(tmp_path / "none.json"), "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)},
-    )
+    done = run_cli(tmp_path, "protocol=quick", f"hydra.run.dir={tmp_path}", cwd=REPO, timeout=300,
+                   env={"VK_ICD_FILENAMES": str(tmp_path / "none.json"), "PATH": "/usr/bin:/bin",
+                        "HOME": str(tmp_path)})
     assert done.returncode == 1
     assert "mesa-vulkan-drivers" in done.stderr
     assert "Traceback" not in done.stderr
 
 
-def test_direction_to_base_matches_the_camera(cell):
-    frame = cell.observe()
-    # Image "up" (-v) is +x in the base frame at the observe pose.
-    d = direction_to_base((360.0, 360.0), (0.0, -1.0), frame.intrinsics, frame.base_T_cam, cell.table_z)
-    np.testing.assert_allclose(d, [1.0, 0.0, 0.0], atol=1e-3)
-
-
 def test_multirun_on_both_cores_with_joblib(tmp_path):
-    done = subprocess.run(
-        [sys.executable, "-m", "flatten.run", "-m", "hydra/launcher=joblib", "method=random,heuristic",
-         "protocol=quick", "protocol.max_steps=1", "trial=0", f"hydra.sweep.dir={tmp_path}"],
-        cwd=REPO, capture_output=True, text=True, timeout=600,
-    )
+    done = run_cli(tmp_path, "-m", "hydra/launcher=joblib", "method=random,heuristic", "protocol=quick",
+                   "protocol.max_steps=1", "trial=0", f"hydra.sweep.dir={tmp_path}", cwd=REPO, env=dict(os.environ))
     assert done.returncode == 0, done.stderr[-2000:]
     found = sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("results.json"))
     assert found == ["quick/sapien/heuristic/moderate/trial_0/results.json",

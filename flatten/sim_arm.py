@@ -1,0 +1,505 @@
+"""The simulated Panda + finger, engine-independent: Cartesian impedance control in the loop,
+smooth target paths, press-and-drag, step hooks. The SAPIEN and PyBullet arms are thin
+adapters over this class; press_drag means the same on both.
+
+Every physics step: read q, qdot from the engine -> `CartesianImpedanceController.torque`
+on the Pinocchio model of the same URDF -> `apply_torque` -> `step_physics` -> step hooks.
+Motions (`move_to`, `press_drag`, `home`) only move the controller's target along smooth
+(minimum-jerk) paths; the contact with the table is whatever the engine makes of it.
+
+An adapter implements the physics side (`ImpedanceArm`'s abstract methods): q(), qd(),
+set_joint_state(q), apply_torque(tau), ball_state(), normal_force(); the engine's scene
+object offers urdf_path, step(), time, timestep and table_top_z.
+
+Step hooks let the cloth simulation run alongside: `add_step_hook(fn, every=N)` calls
+`fn(t, ball_pos, ball_vel)` every N physics steps with the ball centre position and
+velocity in the base frame (m, m/s) and the simulated time t (s).
+"""
+
+from __future__ import annotations
+
+from abc import abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass, field, fields, replace
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from flatten import hal, robot_model
+from flatten.cli import UsageError, dataclass_from
+from flatten.control import (
+    ArmModel,
+    CartesianImpedanceController,
+    IKError,
+    ImpedanceGains,
+)
+from flatten.operators import plan_crumple
+
+StepHook = Callable[[float, np.ndarray, np.ndarray], None]
+
+
+def min_jerk(tau: float) -> tuple[float, float, float]:
+    """s, ds/dtau, d2s/dtau2 of the minimum-jerk profile on tau in [0, 1]."""
+    tau = min(max(tau, 0.0), 1.0)
+    s = tau**3 * (10 - 15 * tau + 6 * tau**2)
+    ds = 30 * tau**2 * (1 - tau) ** 2
+    dds = 60 * tau * (1 - tau) * (1 - 2 * tau)
+    return s, ds, dds
+
+
+def look_down_pose(position, image_up=(1.0, 0.0, 0.0)) -> np.ndarray:
+    """base_T_frame with z pointing down (-z_base) and -y (image up) along `image_up`."""
+    up = np.asarray(image_up, float)
+    up = up - up[2] * np.array([0, 0, 1.0])
+    up /= np.linalg.norm(up)
+    z = np.array([0.0, 0.0, -1.0])
+    y = -up
+    x = np.cross(y, z)
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([x, y, z])
+    T[:3, 3] = position
+    return T
+
+
+@dataclass
+class ArmConfig:
+    gains: ImpedanceGains = field(default_factory=lambda: ImpedanceGains(
+        stiffness=np.array([2000.0, 2000.0, 2000.0, 100.0, 100.0, 100.0]),
+        damping_ratio=1.0, nullspace_stiffness=5.0, max_force=60.0, max_moment=10.0))
+    # observe pose: camera optical centre this high above the table, above this point,
+    # looking straight down with the image's up direction along +x (away from the robot)
+    observe_xy: tuple[float, float] = (0.5, 0.0)
+    observe_height: float = 0.45
+    observe_image_up: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    # point-to-point motions
+    move_speed: float = 0.25  # m/s, mean speed along the path
+    turn_speed: float = 1.0  # rad/s, mean angular speed
+    settle_pos_tol: float = 5e-4  # m
+    settle_rot_tol: float = 5e-3  # rad
+    settle_vel_tol: float = 5e-3  # m/s
+    settle_timeout: float = 2.0  # s
+
+
+@dataclass
+class PressDragConfig:
+    approach_height: float = 0.06  # ball bottom above the expected surface before descending
+    # The descent is a min-jerk move at `descend_speed` that comes to rest `touch_gap` above
+    # the expected surface (start z); from there the target creeps down at `touch_speed`
+    # until the contact force exceeds `contact_force`. Rigid contacts: the first step of
+    # contact sees an impulse of about Lambda_zz * speed (Lambda_zz ~ 10 kg for this URDF),
+    # i.e. ~4.5 N at 1 mm/s (PhysX). Pass the table plane (or the measured depth) as start
+    # z: the farther the real surface lies below it, the longer the creep.
+    surface_z: float | None = None  # expected surface height; None: the table top (the
+    # rigid world only knows the table: the cloth lives in its own simulation)
+    descend_speed: float = 0.05  # m/s
+    touch_gap: float = 0.001  # m
+    touch_speed: float = 0.001  # m/s (PyBullet's arm defaults to 4 mm/s: its cloth is
+    # stepped from pinch_gap on, and a slow creep costs cloth time)
+    max_overtravel: float = 0.03  # m below the expected surface before giving up
+    contact_force: float = 0.5  # N: measured normal force that counts as touching
+    press_force: float = 4.0  # N: commanded normal force while dragging
+    max_force: float = 10.0  # N: saturation of the commanded normal force
+    z_stiffness: float = 400.0  # N/m along z while in contact
+    press_ramp: float = 0.3  # s to ramp the commanded penetration up
+    drag_speed: float = 0.05  # m/s mean speed of the drag
+    settle_time: float = 0.3  # s held at the end of the drag
+    lift_speed: float = 0.08  # m/s
+    return_to_observe: bool = True
+
+
+@dataclass(frozen=True)
+class DragResult(hal.DragResult):
+    """`hal.DragResult` (start/end: the ball's lowest point when it touched down and when
+    the drag ended, base frame; max_normal_force: largest per-step contact force, N) plus
+    what the simulation can tell."""
+
+    requested: np.ndarray = field(default_factory=lambda: np.zeros(3))  # direction * distance
+    displacement: np.ndarray = field(default_factory=lambda: np.zeros(3))  # end - start
+    max_normal_force_filtered: float = 0.0  # 20 ms moving average (a load cell's view)
+    mean_normal_force: float = 0.0  # mean over the drag
+    duration: float = 0.0  # simulated seconds, approach to return
+    log: dict = field(default_factory=dict)  # per physics step: t, ball (centre, world),
+    # force_z (N), phase (0 approach, 1 descend + press, 2 drag, 3 lift, 4 return)
+
+    @property
+    def contact(self) -> bool:
+        return self.completed
+
+    @property
+    def error(self) -> float:
+        """Horizontal distance between the achieved and the requested displacement (m)."""
+        return float(np.linalg.norm((self.displacement - self.requested)[:2]))
+
+
+def tuples(d: dict[str, Any]) -> dict[str, Any]:
+    """YAML lists -> tuples (the config dataclasses take tuples)."""
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+
+
+def backend_config_from(cls: type, values: dict[str, Any], nested: dict[str, type]) -> Any:
+    """A backend's frozen config dataclass from its YAML dict: the `nested` groups (e.g.
+    cloth, crumple) parsed into their own dataclasses first, every error one line."""
+    values = dict(values)
+    parsed = {key: dataclass_from(target, values.pop(key, {}) or {}, f"backend.{key}")
+              for key, target in nested.items()}
+    return replace(dataclass_from(cls, values, "backend"), **parsed)
+
+
+def check_override_keys(config: Any, targets: dict[str, type]) -> None:
+    """Refuse an unknown key in the dict fields of a backend config (`scene`, `arm`,
+    `press`, ...) in one line naming it."""
+    for key, target in targets.items():
+        allowed = {f.name for f in fields(target)}
+        unknown = sorted(set(getattr(config, key)) - allowed)
+        if unknown:
+            raise UsageError(f"unknown key backend.{key}.{unknown[0]}; it takes: {', '.join(sorted(allowed))}")
+
+
+class ImpedanceArm(hal.Arm):
+    """Panda + finger under Cartesian impedance control, on any physics engine.
+
+    `scene` (kept as `self.workcell`) is the engine's rigid world: urdf_path, step() (one
+    physics step), time, timestep (s), table_top_z (m, base frame). A subclass implements
+    the joint-level adapter below."""
+
+    # --- the physics adapter --------------------------------------------------------------
+    @abstractmethod
+    def q(self) -> np.ndarray: ...
+
+    @abstractmethod
+    def qd(self) -> np.ndarray: ...
+
+    @abstractmethod
+    def set_joint_state(self, q: np.ndarray) -> None:
+        """Teleport the joints to q, at rest."""
+
+    @abstractmethod
+    def apply_torque(self, tau: np.ndarray) -> None: ...
+
+    @abstractmethod
+    def ball_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Ball centre position and velocity in the world (= base) frame."""
+
+    @abstractmethod
+    def normal_force(self) -> float:
+        """Upward contact force on the finger ball from the table in the last step (N)."""
+
+    def step_physics(self) -> None:
+        self.workcell.step()
+
+    @property
+    def time(self) -> float:
+        return self.workcell.time
+
+    @property
+    def timestep(self) -> float:
+        return self.workcell.timestep
+
+    @property
+    def table_top_z(self) -> float:
+        return self.workcell.table_top_z
+
+    # --- set-up ---------------------------------------------------------------------------
+    def __init__(self, scene: Any, joint_names: list[str], engine: str,
+                 config: ArmConfig | None = None, press: PressDragConfig | None = None):
+        self.workcell = scene
+        self.press_defaults = press or PressDragConfig()
+        self.config = cfg = config or ArmConfig()
+        self.model = ArmModel(scene.urdf_path, robot_model.TOOL_FRAME)
+        if list(joint_names) != self.model.joint_names:
+            raise RuntimeError(f"joint order differs: {engine} {list(joint_names)}, Pinocchio "
+                               f"{self.model.joint_names}")
+        self.controller = CartesianImpedanceController(self.model, cfg.gains)
+        self.base_gains = cfg.gains
+        self.dt = self.timestep
+        self.tool_T_cam = robot_model.tool_T_cam()
+        self._hooks: list[tuple[StepHook, int]] = []
+        self._trace: dict[str, list] | None = None  # filled by step() during press_drag
+        self._phase = 0
+        self.steps = 0
+        q = self.q()
+        self.target = self.model.fk(q)
+        self.target_twist = np.zeros(6)
+        self.target_accel = np.zeros(6)
+        self.controller.q_nullspace = q.copy()
+        self._q_observe: np.ndarray | None = None
+
+    # --- state ----------------------------------------------------------------------------
+    def tool_pose(self) -> np.ndarray:
+        """base_T_tool (4x4): the ball centre frame `finger_tip`."""
+        return self.model.fk(self.q())
+
+    def camera_pose(self) -> np.ndarray:
+        """base_T_cam (4x4, OpenCV optical frame) = base_T_tool @ tool_T_cam."""
+        return self.tool_pose() @ self.tool_T_cam
+
+    # --- hooks and stepping ---------------------------------------------------------------
+    def add_step_hook(self, hook: StepHook, every: int = 1) -> None:
+        """Call hook(t, ball_pos_world, ball_vel_world) every `every` physics steps."""
+        self._hooks.append((hook, max(1, int(every))))
+
+    def remove_step_hook(self, hook: StepHook) -> None:
+        self._hooks = [(h, n) for h, n in self._hooks if h is not hook]
+
+    def step(self, n: int = 1) -> None:
+        """n physics steps with the controller in the loop, target held fixed."""
+        for _ in range(n):
+            tau = self.controller.torque(self.q(), self.qd(), self.target, self.target_twist,
+                                         dt=self.dt, target_accel=self.target_accel)
+            self.apply_torque(tau)
+            self.step_physics()
+            self.steps += 1
+            if self._trace is not None:
+                self._trace["t"].append(self.time)
+                self._trace["ball"].append(self.ball_state()[0])
+                self._trace["force_z"].append(self.normal_force())
+                self._trace["phase"].append(self._phase)
+            for hook, every in self._hooks:
+                if self.steps % every == 0:
+                    pos, vel = self.ball_state()
+                    hook(self.time, pos, vel)
+
+    def hold(self, duration: float) -> None:
+        self._stop_target()
+        self.step(max(1, round(duration / self.dt)))
+
+    def reset(self, q: np.ndarray | None = None) -> None:
+        """Teleport the arm to q (default: the observe configuration), at rest."""
+        q = self.observe_configuration() if q is None else np.asarray(q, float)
+        self.set_joint_state(q)
+        self.target = self.model.fk(q)
+        self._stop_target()
+        self.controller.q_nullspace = q.copy()
+        self.controller.reset()
+
+    # --- poses ----------------------------------------------------------------------------
+    def observe_camera_pose(self) -> np.ndarray:
+        """base_T_cam wanted at the observe pose: straight down, `observe_height` up."""
+        c = self.config
+        p = [c.observe_xy[0], c.observe_xy[1], self.table_top_z + c.observe_height]
+        return look_down_pose(p, c.observe_image_up)
+
+    def observe_pose(self) -> np.ndarray:
+        """base_T_tool of the observe pose."""
+        return self.observe_camera_pose() @ np.linalg.inv(self.tool_T_cam)
+
+    def observe_configuration(self) -> np.ndarray:
+        if self._q_observe is None:
+            seed = robot_model.Q_READY.copy()
+            # yaw the wrist so the tool frame starts near the wanted orientation
+            R0 = self.model.fk(seed)[:3, :3]
+            R1 = self.observe_pose()[:3, :3]
+            yaw = np.arctan2((R0.T @ R1)[1, 0], (R0.T @ R1)[0, 0])
+            seed[6] = np.clip(seed[6] + yaw, self.model.q_lower[6] + 0.05,
+                              self.model.q_upper[6] - 0.05)
+            self._q_observe = self.model.solve_ik(self.observe_pose(), seed,
+                                                  q_rest=robot_model.Q_READY)
+        return self._q_observe.copy()
+
+    def tool_down_pose(self, ball_centre) -> np.ndarray:
+        """base_T_tool with the ball centre at `ball_centre`, the observe orientation."""
+        T = self.observe_pose().copy()
+        T[:3, 3] = ball_centre
+        return T
+
+    # --- motions --------------------------------------------------------------------------
+    def _follow(self, T0: np.ndarray, T1: np.ndarray, duration: float,
+                stop: Callable[[], bool] | None = None, profile: str = "min_jerk",
+                feedforward: str = "acc") -> bool:
+        """Move the target from T0 to T1 along a min-jerk (or constant-speed) path;
+        True if `stop` fired (the target then stays where it was).
+
+        feedforward: "acc" passes the path's velocity and acceleration (Lambda a) to the
+        controller, right in free space; "vel" only the velocity (sliding in contact);
+        "none" neither (pressing: the blocked mass must not be pushed by feedforward)."""
+        n = max(1, int(np.ceil(duration / self.dt)))
+        dp = T1[:3, 3] - T0[:3, 3]
+        w = pin.log3(T0[:3, :3].T @ T1[:3, :3])
+        duration = n * self.dt
+        for i in range(1, n + 1):
+            s, ds, dds = min_jerk(i / n) if profile == "min_jerk" else (i / n, 1.0, 0.0)
+            T = np.eye(4)
+            T[:3, :3] = T0[:3, :3] @ pin.exp3(s * w)
+            T[:3, 3] = T0[:3, 3] + s * dp
+            axis = np.concatenate([dp, T0[:3, :3] @ w])  # constant: rotation about a fixed axis
+            self.target = T
+            self.target_twist = axis * (ds / duration) if feedforward != "none" else np.zeros(6)
+            self.target_accel = axis * (dds / duration**2) if feedforward == "acc" \
+                else np.zeros(6)
+            self.step()
+            if stop is not None and stop():
+                self._stop_target()
+                return True
+        self._stop_target()
+        return False
+
+    def _stop_target(self) -> None:
+        self.target_twist = np.zeros(6)
+        self.target_accel = np.zeros(6)
+
+    def settle(self, timeout: float | None = None) -> float:
+        """Hold the target until the tool is within tolerance and still; returns |dp| (m)."""
+        c = self.config
+        timeout = c.settle_timeout if timeout is None else timeout
+        self._stop_target()
+        for _ in range(max(1, int(timeout / self.dt))):
+            self.step()
+            e = self.controller.state.pose_error
+            v = self.controller.state.tool_twist
+            if (np.linalg.norm(e[:3]) < c.settle_pos_tol and np.linalg.norm(e[3:]) <
+                    c.settle_rot_tol and np.linalg.norm(v[:3]) < c.settle_vel_tol):
+                break
+        return float(np.linalg.norm(self.controller.state.pose_error[:3]))
+
+    def move_to(self, pose: np.ndarray, duration: float | None = None,
+                settle: bool = True) -> float:
+        """Move the tool (base_T_tool, 4x4) to `pose` along a Cartesian min-jerk path;
+        the null-space posture is pulled towards an IK solution of the goal. Returns the
+        remaining position error (m)."""
+        c = self.config
+        pose = np.asarray(pose, float)
+        T0 = self.target.copy()
+        try:
+            self.controller.q_nullspace = self.model.solve_ik(pose, self.q())
+        except IKError:
+            self.controller.q_nullspace = self.q()
+        if duration is None:
+            dist = np.linalg.norm(pose[:3, 3] - T0[:3, 3])
+            ang = np.linalg.norm(pin.log3(T0[:3, :3].T @ pose[:3, :3]))
+            duration = max(dist / c.move_speed, ang / c.turn_speed, 0.2)
+        self._follow(T0, pose, duration)
+        return self.settle() if settle else float(np.linalg.norm(
+            self.controller.state.pose_error[:3]))
+
+    def reachable(self, base_T_tool: np.ndarray) -> bool:
+        """IK converges within the joint limits from the observe configuration."""
+        try:
+            self.model.solve_ik(np.asarray(base_T_tool, float), self.observe_configuration())
+        except IKError:
+            return False
+        return True
+
+    def home(self) -> float:
+        """Go to the observe pose (the home of this workcell)."""
+        return self.move_to(self.observe_pose())
+
+    def press_drag(self, start, direction, distance: float,
+                   config: PressDragConfig | None = None) -> DragResult:
+        """Press the ball down onto the table at `start` (base frame; x, y binding, z
+        replaced by `config.surface_z` or the table top), drag it `distance` metres along
+        the horizontal part of `direction`, lift, and (by default) return to the observe
+        pose."""
+        pc = config or self.press_defaults
+        start = np.asarray(start, float).reshape(3).copy()
+        start[2] = self.table_top_z if pc.surface_z is None else pc.surface_z
+        direction = np.asarray(direction, float).reshape(3).copy()
+        direction[2] = 0.0
+        if np.linalg.norm(direction) < 1e-9:
+            raise ValueError("press_drag needs a direction with a horizontal component")
+        direction /= np.linalg.norm(direction)
+        r = robot_model.BALL_RADIUS
+        t_begin = self.time
+        trace: dict[str, list] = {"t": [], "ball": [], "force_z": [], "phase": []}
+        self._trace = trace
+        try:
+            # 0. above the point
+            self._phase = 0
+            above = start + np.array([0, 0, r + pc.approach_height])
+            self.move_to(self.tool_down_pose(above))
+
+            # 1. descend, soft along z and with a bounded z force, until the ball touches
+            self._phase = 1
+            self.controller.gains = self.base_gains.replace(
+                stiffness=np.r_[self.base_gains.stiffness[:2], pc.z_stiffness,
+                                self.base_gains.stiffness[3:]],
+                wrench_limit=np.array([np.inf, np.inf, pc.max_force, np.inf, np.inf, np.inf]))
+            touching = lambda: self.normal_force() > pc.contact_force
+            gap = start + np.array([0, 0, r + pc.touch_gap])
+            bottom = start + np.array([0, 0, r - pc.max_overtravel])
+            contact = self._follow(self.target.copy(), self.tool_down_pose(gap),
+                                   (pc.approach_height - pc.touch_gap) / pc.descend_speed,
+                                   stop=touching)
+            if not contact:
+                contact = self._follow(self.target.copy(), self.tool_down_pose(bottom),
+                                       (pc.touch_gap + pc.max_overtravel) / pc.touch_speed,
+                                       stop=touching, profile="linear")
+            ball0 = self.tool_pose()[:3, 3]
+            if contact:
+                # press: command the penetration that gives press_force with the z spring
+                press = self.tool_down_pose(ball0 - [0, 0, pc.press_force / pc.z_stiffness])
+                self._follow(self.target.copy(), press, pc.press_ramp, feedforward="none")
+                self.hold(0.1)
+                ball0 = self.tool_pose()[:3, 3]
+
+                # 2. drag
+                self._phase = 2
+                T_to = self.target.copy()
+                T_to[:3, 3] += direction * distance
+                self._follow(self.target.copy(), T_to, max(distance / pc.drag_speed, 0.2),
+                             feedforward="vel")
+                self.hold(pc.settle_time)
+            ball1 = self.tool_pose()[:3, 3]
+
+            # 3. lift: first zero the z error, then restore the stiffness, then go up
+            self._phase = 3
+            self._follow(self.target.copy(), self.tool_down_pose(ball1), 0.1,
+                         feedforward="none")
+            self.controller.gains = self.base_gains
+            up = ball1 + np.array([0, 0, pc.approach_height])
+            self._follow(self.target.copy(), self.tool_down_pose(up),
+                         pc.approach_height / pc.lift_speed)
+            # 4. return
+            if pc.return_to_observe:
+                self._phase = 4
+                self.home()
+        finally:
+            self.controller.gains = self.base_gains
+            self._trace = None
+
+        log = {k: np.asarray(v) for k, v in trace.items()}
+        phase, force = log["phase"], log["force_z"]
+        in_contact = force[(phase >= 1) & (phase <= 3)]
+        kernel = max(1, round(0.02 / self.dt))
+        filtered = np.convolve(in_contact, np.ones(kernel) / kernel, mode="valid") \
+            if len(in_contact) >= kernel else in_contact
+        drag_forces = force[phase == 2]
+        down = np.array([0.0, 0.0, r])
+        return DragResult(
+            start=ball0 - down,
+            end=ball1 - down,
+            max_normal_force=float(in_contact.max(initial=0.0)),
+            completed=bool(contact),
+            message="" if contact else (
+                f"no contact within {pc.max_overtravel * 1000:.0f} mm below z = {start[2]:.3f}"),
+            requested=direction * distance,
+            displacement=ball1 - ball0,
+            max_normal_force_filtered=float(filtered.max(initial=0.0)),
+            mean_normal_force=float(drag_forces.mean()) if len(drag_forces) else 0.0,
+            duration=self.time - t_begin,
+            log=log,
+        )
+
+
+class SimulatedWorkcell(hal.Workcell):
+    """The protocol steps every simulated workcell shares. A subclass sets `self.cloth`
+    (reset_flat(), health()), `self.operator` (a `CrumpleStyle`) and implements
+    `pick_lift_drop(move)`; `arm` is an `ImpedanceArm`."""
+
+    def make_flat(self) -> None:
+        self.cloth.reset_flat()
+        self.arm.reset()
+
+    def make_wrinkles(self, rng: np.random.Generator) -> None:
+        for move in plan_crumple(self.operator, rng):
+            self.pick_lift_drop(move)
+            if self.health():
+                return
+
+    @abstractmethod
+    def pick_lift_drop(self, move: Any) -> None:
+        """Grab the patch at `move.grasp`, lift, carry, lower, release, settle (cloth only;
+        the arm waits at the observe pose, as the operator's hands do the work)."""
+
+    def true_tool_T_cam(self) -> np.ndarray:
+        return robot_model.tool_T_cam()
