@@ -29,10 +29,10 @@ scene:                       # backends/pybullet/scene.py SceneConfig
   height: 720
   fovy_deg: 60.0
   shadows: true
-arm:                         # backends/pybullet/arm.py ArmConfig
+arm:                         # flatten/sim_arm.py ArmConfig
   observe_height: 0.45
   move_speed: 0.25
-press:                       # backends/pybullet/arm.py PressDragConfig
+press:                       # flatten/sim_arm.py PressDragConfig (defaults: backends/pybullet/arm.py PRESS_DEFAULTS)
   press_force: 4.0
   drag_speed: 0.05
   touch_speed: 0.004

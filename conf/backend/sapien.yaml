@@ -19,9 +19,9 @@ scene:                       # backends/sapien/scene.py SceneConfig
   height: 720
   fovy_deg: 60.0
   shadows: true
-arm:                         # backends/sapien/arm.py ArmConfig
+arm:                         # flatten/sim_arm.py ArmConfig
   observe_height: 0.45
   move_speed: 0.25
-press:                       # backends/sapien/arm.py PressDragConfig
+press:                       # flatten/sim_arm.py PressDragConfig
   press_force: 4.0
   drag_speed: 0.05
