@@ -134,6 +134,10 @@ class Arm(ABC):
         """Whether `move_to(base_T_tool)` can succeed (inverse kinematics, limits)."""
         return True
 
+    def press_refusal(self, start: np.ndarray, direction: np.ndarray, distance: float) -> str | None:
+        """Why `press_drag(start, direction, distance)` must not be tried (one line), or None."""
+        return None
+
 
 @dataclass
 class Workcell(ABC):

@@ -132,6 +132,10 @@ def run_trial(
                               depth_at(frame.depth, action.pixel))
         direction = direction_to_base(action.pixel, action.direction, frame.intrinsics, frame.base_T_cam,
                                       workcell.table_z)
+        refusal = workcell.arm.press_refusal(start, direction, protocol.drag_distance_m)
+        if refusal:
+            result.stop_reason = f"unreachable: {refusal}"
+            break
         decided_on = frame
         drag: DragResult = workcell.arm.press_drag(start, direction, protocol.drag_distance_m)  # 5
         trouble = workcell.health()

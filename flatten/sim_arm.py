@@ -380,6 +380,21 @@ class ImpedanceArm(hal.Arm):
             return False
         return True
 
+    def press_refusal(self, start, direction, distance: float) -> str | None:
+        """Both ends of the drag must be on the table and within the arm's reach: a press
+        at the edge of the reach drives the arm into a singular pose and large forces."""
+        start = np.asarray(start, float).reshape(3)
+        direction = np.asarray(direction, float).reshape(3)
+        end = start + distance * direction
+        (x0, x1), (y0, y1) = self.workcell.config.table_x, self.workcell.config.table_y
+        for name, point in (("start", start), ("end", end)):
+            if not (x0 <= point[0] <= x1 and y0 <= point[1] <= y1):
+                return f"the drag's {name} ({point[0]:.3f}, {point[1]:.3f}) m lies off the table"
+            ball = np.array([point[0], point[1], self.table_top_z + robot_model.BALL_RADIUS])
+            if not self.reachable(self.tool_down_pose(ball)):
+                return f"the drag's {name} ({point[0]:.3f}, {point[1]:.3f}) m is out of the arm's reach"
+        return None
+
     def home(self) -> float:
         """Go to the observe pose (the home of this workcell)."""
         return self.move_to(self.observe_pose())

@@ -294,3 +294,15 @@ def test_multirun_on_both_cores_with_joblib(tmp_path):
     found = sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("results.json"))
     assert found == ["quick/sapien/heuristic/moderate/trial_0/results.json",
                      "quick/sapien/random/moderate/trial_0/results.json"]
+
+
+def test_a_press_out_of_reach_or_off_the_table_is_refused_before_any_motion(cell):
+    cell.make_flat()
+    cell.observe()
+    before = cell.arm.tool_pose()
+    off_table = cell.arm.press_refusal(np.array([0.5, 0.7, 0.0]), np.array([1.0, 0.0, 0.0]), 0.08)
+    assert off_table and "off the table" in off_table
+    too_far = cell.arm.press_refusal(np.array([0.93, 0.45, 0.0]), np.array([1.0, 0.0, 0.0]), 0.01)
+    assert too_far and ("reach" in too_far or "off the table" in too_far)
+    assert cell.arm.press_refusal(np.array([0.45, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]), 0.08) is None
+    np.testing.assert_allclose(cell.arm.tool_pose(), before, atol=1e-6)
