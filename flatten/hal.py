@@ -9,12 +9,12 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field, replace
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import cv2
 import numpy as np
 
-DistortionModel = Literal["none", "brown_conrady"]
+DistortionModel = Literal["none", "brown_conrady", "kannala_brandt4"]
 
 
 class BackendError(RuntimeError):
@@ -26,7 +26,8 @@ class BackendError(RuntimeError):
 class Intrinsics:
     """Pinhole intrinsics with an optional distortion model.
 
-    `brown_conrady` takes OpenCV's coefficients (k1, k2, p1, p2, k3).
+    `brown_conrady` takes OpenCV's coefficients (k1, k2, p1, p2, k3); `kannala_brandt4`
+    OpenCV's fisheye model (k1, k2, k3, k4), RealSense's Kannala-Brandt4.
     """
 
     width: int
@@ -43,10 +44,12 @@ class Intrinsics:
             raise ValueError(f"Intrinsics width/height must be positive, got {self.width}x{self.height}")
         if not (self.fx > 0 and self.fy > 0):
             raise ValueError(f"Intrinsics fx, fy must be positive, got {self.fx}, {self.fy}")
-        if self.model not in ("none", "brown_conrady"):
-            raise ValueError(f"Intrinsics.model must be 'none' or 'brown_conrady', got {self.model!r}")
+        if self.model not in ("none", "brown_conrady", "kannala_brandt4"):
+            raise ValueError(f"Intrinsics.model must be 'none', 'brown_conrady' or 'kannala_brandt4', got {self.model!r}")
         if self.model == "brown_conrady" and len(self.coeffs) != 5:
             raise ValueError(f"brown_conrady needs 5 coefficients (k1, k2, p1, p2, k3), got {len(self.coeffs)}")
+        if self.model == "kannala_brandt4" and len(self.coeffs) != 4:
+            raise ValueError(f"kannala_brandt4 needs 4 coefficients (k1, k2, k3, k4), got {len(self.coeffs)}")
 
     @property
     def K(self) -> np.ndarray:
@@ -61,6 +64,10 @@ class Intrinsics:
         pts = np.atleast_2d(np.asarray(points_cam, dtype=np.float64))
         if self.model == "none":
             return np.stack([self.fx * pts[:, 0] / pts[:, 2] + self.cx, self.fy * pts[:, 1] / pts[:, 2] + self.cy], 1)
+        if self.model == "kannala_brandt4":
+            pixels, _ = cv2.fisheye.projectPoints(pts.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), self.K,
+                                                  self._dist.reshape(4, 1))
+            return pixels.reshape(-1, 2)
         pixels, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), self.K, self._dist)
         return pixels.reshape(-1, 2)
 
@@ -69,6 +76,8 @@ class Intrinsics:
         px = np.atleast_2d(np.asarray(pixels, dtype=np.float64))
         if self.model == "none":
             xy = np.stack([(px[:, 0] - self.cx) / self.fx, (px[:, 1] - self.cy) / self.fy], 1)
+        elif self.model == "kannala_brandt4":
+            xy = cv2.fisheye.undistortPoints(px.reshape(-1, 1, 2), self.K, self._dist.reshape(4, 1)).reshape(-1, 2)
         else:
             xy = cv2.undistortPoints(px.reshape(-1, 1, 2), self.K, self._dist).reshape(-1, 2)
         return np.hstack([xy, np.ones((len(xy), 1))])
@@ -150,6 +159,9 @@ class Workcell(ABC):
     tool_T_cam: np.ndarray
     table_z: float
     name: str = field(default="workcell")
+    #: The stop_reason prefix when health() reports trouble or a BackendError ends the
+    #: trial; a real cell names what happened ("hardware", "safety", "interrupted").
+    trouble_kind: ClassVar[str] = "sim_unstable"
 
     @abstractmethod
     def make_flat(self) -> None:

@@ -14,7 +14,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from flatten.geometry import depth_at, direction_to_base, pixel_to_base
-from flatten.hal import DragResult, Frame, Workcell
+from flatten.hal import BackendError, DragResult, Frame, Workcell
 from flatten.metrics import FLAT_THRESHOLD, coverage, is_flat, relative_coverage
 from flatten.perception import NoClothError
 from flatten.policies import Action, Observation, Policy
@@ -102,17 +102,31 @@ def run_trial(
         observer.on_frame(step, stage, frame, mask)
         return frame, mask, coverage(mask)
 
+    result = TrialResult(full_coverage=0.0, initial_coverage=0.0, coverage=[], relative_coverage=[], steps=0,
+                         success=False, stop_reason="", wall_time_s=0.0)
+    try:
+        _run_steps(workcell, policy, protocol, look, wrinkle_rng, policy_rng, observer, result)
+    except BackendError as err:  # a lost connection, Ctrl-C at a prompt, ... mid-trial: keep the record
+        result.stop_reason = f"{workcell.trouble_kind}: {err}"
+    except KeyboardInterrupt:
+        result.stop_reason = "interrupted: Ctrl-C"
+    result.wall_time_s = time.perf_counter() - t0
+    return result
+
+
+def _run_steps(workcell: Workcell, policy: Policy, protocol: ProtocolParams, look, wrinkle_rng: np.random.Generator,
+               policy_rng: np.random.Generator, observer: TrialObserver, result: TrialResult) -> None:
+    """Steps 1-7, filling `result` as they go (a trial that ends early keeps what it had)."""
     workcell.make_flat()  # 1
     _, _, full = look(0, "flat")  # 2
     if full <= 0:
         raise NoClothError("the flat cloth is not in view (coverage 0); check the camera and segmentation")
+    result.full_coverage = full
     workcell.make_wrinkles(wrinkle_rng)  # 3
     frame, mask, current = look(0, "wrinkled")
-    result = TrialResult(
-        full_coverage=full, initial_coverage=current, coverage=[current],
-        relative_coverage=[relative_coverage(current, full)], steps=0, success=False,
-        stop_reason="", wall_time_s=0.0,
-    )
+    result.initial_coverage = current
+    result.coverage.append(current)
+    result.relative_coverage.append(relative_coverage(current, full))
     trouble = workcell.health()
     while not trouble:
         if is_flat(result.relative_coverage[-1], protocol.flat_threshold):
@@ -156,6 +170,4 @@ def run_trial(
         observer.on_action(step, decided_on, action, record)
         trouble = workcell.health()  # 7: loop
     if trouble:
-        result.stop_reason = f"sim_unstable: {trouble}"
-    result.wall_time_s = time.perf_counter() - t0
-    return result
+        result.stop_reason = f"{workcell.trouble_kind}: {trouble}"

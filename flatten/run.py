@@ -156,7 +156,8 @@ def app(cfg: DictConfig) -> None:
         # teardown (SAPIEN without a Vulkan device segfaults there): leave at once.
         os._exit(1)
     summary = {k: record[k] for k in ("backend", "method", "operator", "trial", "steps", "success", "stop_reason")}
-    summary |= {"final_R": round(record["relative_coverage"][-1], 4), "wall_time_s": round(record["wall_time_s"], 1),
+    final_r = record["relative_coverage"][-1] if record["relative_coverage"] else None  # None: ended before step 3
+    summary |= {"final_R": None if final_r is None else round(final_r, 4), "wall_time_s": round(record["wall_time_s"], 1),
                 "results": str(out_dir / "results.json")}
     print(json.dumps(summary), flush=True)
 

@@ -60,7 +60,7 @@ def test_the_same_sweep_run_again_skips_finished_trials_and_redoes_the_rest(tmp_
     command = [sys.executable, "-m", "flatten.run", "-m", *FAST, "trial=0,1", f"hydra.sweep.dir={sweep}"]
     first = subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=400)
     assert first.returncode == 0, first.stderr[-2000:]
-    t0, t1 = (sweep / "sapien/proposed/gentle" / f"trial_{i}" for i in (0, 1))
+    t0, t1 = (sweep / "quick/sapien/proposed/gentle" / f"trial_{i}" for i in (0, 1))
     for t in (t0, t1):
         assert json.loads((t / "results.json").read_text())["complete"] is True
         assert (t / "trial.mcap").exists()

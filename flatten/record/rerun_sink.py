@@ -183,7 +183,14 @@ class RerunSink:
             f" -> coverage {d.record.coverage:.4f}, R = {d.record.relative_coverage:.4f}", level="INFO"))
 
     def step_end(self, step: int, c: Capture) -> None:
-        pass  # the file sink streams as it goes; a finished recording is flushed in close()
+        # Push each finished step to disk, so a process killed later keeps it (the writer
+        # thread would otherwise still hold it). Not while streaming: an unreachable viewer
+        # would make every flush wait for its timeout.
+        if self.rec is not None and not self.connect:
+            try:
+                self.rec.flush(timeout_sec=5.0)
+            except Exception:  # a slow disk: the step still lands, later
+                pass
 
     def close(self, result: dict[str, Any] | None, error: str | None, stats: dict[str, Any] | None = None) -> None:
         rec = self.rec

@@ -1,0 +1,56 @@
+"""The operator's steps on the real cell: prompts to the person at the cell, in the
+terminal. `backend.confirm=auto` answers them (unattended runs, recordings, tests)."""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import TextIO
+
+import numpy as np
+
+from flatten.hal import BackendError
+from flatten.operators import CrumpleStyle, plan_crumple
+
+from .drivers import Interrupted
+
+
+class OperatorConsole:
+    def __init__(self, mode: str = "ask", stdin: TextIO | None = None, stdout: TextIO | None = None) -> None:
+        self.mode = mode
+        self.stdin = stdin or sys.stdin
+        self.stdout = stdout or sys.stderr
+        self.prompts: list[str] = []
+
+    def confirm(self, message: str) -> None:
+        """Show `message`; wait for Enter (ask) or go on at once (auto). The arm sends no
+        motion while a prompt waits. Ctrl-C or the end of input at a prompt ends the trial."""
+        self.prompts.append(message)
+        print(f"\n[operator] {message}", file=self.stdout, flush=True)
+        if self.mode == "auto":
+            print("[operator] (backend.confirm=auto: going on)", file=self.stdout, flush=True)
+            return
+        print("[operator] press Enter when done (Ctrl-C stops the trial) ", end="", file=self.stdout, flush=True)
+        try:
+            line = self.stdin.readline()
+        except KeyboardInterrupt:
+            raise Interrupted("Ctrl-C at an operator prompt") from None
+        if line == "":
+            raise BackendError("the operator prompt needs a terminal (standard input ended); "
+                               "run unattended with backend.confirm=auto")
+
+
+def wrinkle_instructions(style: CrumpleStyle, rng: np.random.Generator) -> str:
+    """The operator's style as instructions: the same seeded plan the simulators run."""
+    moves = plan_crumple(style, rng)
+    lines = [f"Step 3 ({style.name}): wrinkle the cloth with {len(moves)} pick(s), the cloth seen from the "
+             "robot's base (x away from the robot, y to its left):"]
+    for i, m in enumerate(moves, 1):
+        s, t = m.grasp
+        angle = math.degrees(math.atan2(m.carry_xy[1], m.carry_xy[0])) % 360
+        dist = math.hypot(*m.carry_xy)
+        lines.append(f"  {i}. grab it {100 * t:.0f}% of the way from the near edge to the far edge and "
+                     f"{100 * s:.0f}% from its right edge to its left edge; lift {100 * m.lift_m:.0f} cm, "
+                     f"carry {100 * dist:.0f} cm towards {angle:.0f} deg (0 = away from the robot, 90 = its left), "
+                     "drop it")
+    return "\n".join(lines)

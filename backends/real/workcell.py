@@ -1,0 +1,88 @@
+"""The real workcell: RealArm + RealSenseCamera + the person at the cell.
+
+`calibration=file:PATH/hand_eye.yaml` is how this cell learns where its camera sits;
+with calibration=ground_truth the trial is refused unless backend.robot.tool_T_cam gives
+a nominal mounting. `health()` reports a lost connection, a refused command and Ctrl-C,
+so the procedure ends the trial with what it recorded; `trouble_kind` names which.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from flatten.cli import UsageError
+from flatten.hal import BackendError, Frame, Workcell
+from flatten.operators import CrumpleStyle
+
+from .config import RealConfig
+from .operator import OperatorConsole, wrinkle_instructions
+
+NO_CALIBRATION = ("the real cell has no hand-eye calibration: pass calibration=file:DIR/hand_eye.yaml "
+                  "(python -m flatten.calibrate backend=real) or set backend.robot.tool_T_cam to a nominal mounting")
+
+
+class RealWorkcell(Workcell):
+    def __init__(self, config: RealConfig, operator: CrumpleStyle, console: OperatorConsole | None = None) -> None:
+        from .arm import RealArm
+        from .camera import RealSenseCamera
+        from .drivers import make_driver
+        from .safety import Envelope
+
+        self.config = config
+        self.operator = operator
+        self.console = console or OperatorConsole(config.confirm)
+        camera = RealSenseCamera(config.camera)
+        try:
+            driver = make_driver(config.robot.driver, config.robot.host, config.robot.realtime)
+            arm = RealArm(driver, config, Envelope(config.safety, config.table_z))
+        except BaseException:
+            camera.close()
+            raise
+        nominal = config.robot.tool_T_cam
+        tool_T_cam = np.asarray(nominal, dtype=float) if nominal is not None else np.full((4, 4), np.nan)
+        super().__init__(camera=camera, arm=arm, tool_T_cam=tool_T_cam, table_z=config.table_z, name="real")
+
+    @property
+    def trouble_kind(self) -> str:
+        """The stop_reason prefix of the current trouble: hardware, safety or interrupted."""
+        trouble = self.arm.trouble
+        return trouble.kind if trouble is not None else "hardware"
+
+    def _check_calibrated(self) -> None:
+        """A config mistake, not a trouble of the trial: a UsageError (no results.json)."""
+        if not np.all(np.isfinite(self.tool_T_cam)):
+            raise UsageError(NO_CALIBRATION)
+
+    # --- protocol steps ----------------------------------------------------------------
+    def make_flat(self) -> None:
+        self._check_calibrated()
+        self.console.confirm("Step 1: lay the cloth flat on the table, under the camera, inside the marked area.")
+
+    def make_wrinkles(self, rng: np.random.Generator) -> None:
+        self.console.confirm(wrinkle_instructions(self.operator, rng))
+
+    def observe(self) -> Frame:
+        self._check_calibrated()
+        if self.arm.trouble is not None:
+            raise BackendError(f"{self.arm.trouble.kind}: {self.arm.trouble.message}")
+        return super().observe()
+
+    def show_chessboard(self, board: Any) -> None:
+        self.console.confirm(f"Calibration: lay the printed chessboard ({board.inner_cols} x {board.inner_rows} inner "
+                             f"corners, {1000 * board.square_m:.0f} mm squares) flat under the camera.")
+
+    def health(self) -> str | None:
+        trouble = self.arm.trouble
+        return None if trouble is None else trouble.message
+
+    def close(self) -> None:
+        try:
+            self.arm.close()
+        finally:
+            self.camera.close()
+
+
+def make_real_workcell(values: dict[str, Any], operator: CrumpleStyle) -> RealWorkcell:
+    return RealWorkcell(RealConfig.from_dict(values), operator)

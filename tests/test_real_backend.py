@@ -1,0 +1,609 @@
+"""The real cell's backend against stand-ins that speak the real protocols: franky-sim
+(a MuJoCo FR3 behind the libfranka protocol, on loopback) for the arm, and a `.db3`
+recorded here with pyrealsense2's software_device for the camera."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+franky = pytest.importorskip("franky", reason="franky-control is not installed")
+rs = pytest.importorskip("pyrealsense2", reason="pyrealsense2 is not installed")
+
+from hydra import compose, initialize_config_dir
+
+import flatten.run
+from backends.real.camera import RealSenseCamera, intrinsics_from_realsense
+from backends.real.config import CameraConfig, RealConfig
+from backends.real.drivers import (
+    ArmDriver,
+    ConnectionLost,
+    ImpedanceSession,
+    Reading,
+    Reflex,
+)
+from backends.real.operator import OperatorConsole, wrinkle_instructions
+from backends.real.safety import SafetyError
+from backends.real.workcell import NO_CALIBRATION, RealWorkcell
+from backends.registry import check_backend_config, make_workcell
+from flatten import hal, robot_model, synthetic
+from flatten.cli import UsageError
+from flatten.config import CONF_DIR, TrialSpec
+from flatten.control import ArmModel
+from flatten.operators import CrumpleStyle
+
+FRANKY_SIM = Path(sys.executable).with_name("franky-sim")
+TABLE_Z = 0.10  # the simulated FR3 stands on MuJoCo's floor: keep its hand well above it
+OBSERVE_Q = [-0.1326, -0.5536, 0.1163, -2.507, 0.0659, 1.9557, 2.2979]  # camera 0.45 m over (0.45, 0)
+SIZE = 720
+FX = 1000.0  # the cloth spans about +-8 cm on the table from 0.35 m
+COLOR_COEFFS = (0.02, -0.03, 0.0005, -0.0004, 0.004)
+# franky-sim's FR3 has joint friction (fr3.xml frictionloss 1.137 Nm on joints 1-4, ...):
+# feed 90 % of it forward, as one would measure and set it on a real arm
+SIM_FRICTION = [1.0, 1.0, 1.0, 1.0, 0.7, 0.4, 0.2]
+FAST = ["backend.safety.max_speed=0.2", "backend.press.move_speed=0.2", "backend.press.descend_speed=0.05",
+        "backend.press.drag_speed=0.08", "backend.robot.joint_speed=0.3",
+        "protocol.drag_distance_m=0.05", "backend.robot.friction_coulomb_nm=[" + ",".join(map(str, SIM_FRICTION)) + "]"]
+
+
+# --- the stand-ins ---------------------------------------------------------------------------
+
+def _die_with_parent() -> None:
+    """In the child: SIGKILL when the test process goes, however it goes (a killed pytest
+    would otherwise leave the simulator serving on 127.0.0.1:1337)."""
+    import ctypes
+
+    PR_SET_PDEATHSIG = 1
+    ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+
+
+class Sim:
+    """`franky-sim -s mujoco` as its own process (and process group) on loopback."""
+
+    def __init__(self, log: Path, timeout: float = 90.0) -> None:
+        if not FRANKY_SIM.exists():
+            pytest.skip(f"franky-sim is not installed next to {sys.executable}")
+        t0 = time.perf_counter()
+        self.log = log
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        with open(log, "wb") as out:
+            self.proc = subprocess.Popen([str(FRANKY_SIM), "-s", "mujoco"], stdout=out, stderr=subprocess.STDOUT,
+                                         stdin=subprocess.DEVNULL, env=env, start_new_session=True,
+                                         preexec_fn=_die_with_parent)
+        marker = "Connect to the server using '"
+        while True:
+            text = log.read_text(errors="replace")
+            if marker in text:
+                self.host = text.split(marker, 1)[1].split("'", 1)[0]
+                break
+            if self.proc.poll() is not None:
+                pytest.skip(f"franky-sim -s mujoco exited at start ({text.strip().splitlines()[-1:]})")
+            if time.perf_counter() - t0 > timeout:
+                self.stop()
+                pytest.skip(f"franky-sim did not start within {timeout:.0f} s")
+            time.sleep(0.1)
+        self.startup_s = time.perf_counter() - t0
+
+    def kill(self) -> None:
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        self.proc.wait()
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGINT)
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                self.kill()
+
+
+@pytest.fixture(scope="module")
+def sim(tmp_path_factory):
+    s = Sim(tmp_path_factory.mktemp("sim") / "franky-sim.log")
+    yield s
+    s.stop()
+
+
+@pytest.fixture
+def own_sim(tmp_path):
+    s = Sim(tmp_path / "franky-sim.log")
+    yield s
+    s.stop()
+
+
+def rs_intrinsics(model, coeffs=(0, 0, 0, 0, 0), fx=FX, fy=FX, size=SIZE):
+    i = rs.intrinsics()
+    i.width = i.height = size
+    i.fx, i.fy, i.ppx, i.ppy = fx, fy, (size - 1) / 2, (size - 1) / 2 + 3.0
+    i.model, i.coeffs = model, list(coeffs)
+    return i
+
+
+def camera_height() -> float:
+    """Camera above the table at OBSERVE_Q (the Panda/FR3 kinematics of flatten)."""
+    model = ArmModel(robot_model.panda_finger_urdf(), robot_model.TOOL_FRAME)
+    return float((model.fk(np.array(OBSERVE_Q)) @ robot_model.tool_T_cam())[2, 3]) - TABLE_Z
+
+
+def record_db3(path: Path, frames: list[tuple[np.ndarray, np.ndarray]], color_intr, depth_intr,
+               depth_units: float = 0.001) -> None:
+    """Colour (RGB8) + depth (Z16) frames through a software_device into a rosbag2 .db3."""
+    dev = rs.software_device()
+    dev.register_info(rs.camera_info.serial_number, "SYNTH0435")
+    dev.register_info(rs.camera_info.name, "synthetic D435")
+    depth_sensor, color_sensor = dev.add_sensor("Depth"), dev.add_sensor("Color")
+    streams = []
+    for sensor, kind, fmt, bpp, uid, intr in ((depth_sensor, rs.stream.depth, rs.format.z16, 2, 0, depth_intr),
+                                                (color_sensor, rs.stream.color, rs.format.rgb8, 3, 1, color_intr)):
+        vs = rs.video_stream()
+        vs.type, vs.index, vs.uid, vs.fmt, vs.bpp = kind, 0, uid, fmt, bpp
+        vs.width, vs.height, vs.fps, vs.intrinsics = intr.width, intr.height, 30, intr
+        streams.append(sensor.add_video_stream(vs))
+    depth_profile, color_profile = streams
+    depth_sensor.add_read_only_option(rs.option.depth_units, depth_units)
+    identity = rs.extrinsics()
+    identity.rotation, identity.translation = [1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0], [0.0, 0.0, 0.0]
+    depth_profile.register_extrinsics_to(color_profile, identity)  # rs.extrinsics() is all zeros
+    recorder = rs.recorder(str(path), dev)
+    depth_sensor.open(depth_profile)
+    color_sensor.open(color_profile)
+    depth_sensor.start(lambda f: None)
+    color_sensor.start(lambda f: None)
+    for k, (rgb, depth_m) in enumerate(frames):
+        for sensor, profile, pixels, bpp in ((depth_sensor, depth_profile,
+                                              np.round(depth_m / depth_units).astype(np.uint16), 2),
+                                             (color_sensor, color_profile, np.ascontiguousarray(rgb), 3)):
+            f = rs.software_video_frame()
+            f.pixels, f.bpp, f.stride = pixels, bpp, bpp * pixels.shape[1]
+            f.timestamp, f.frame_number = k * 1000.0 / 30, k
+            f.domain = rs.timestamp_domain.hardware_clock
+            f.profile = profile.as_video_stream_profile()
+            if sensor is depth_sensor:
+                f.depth_units = depth_units
+            sensor.on_video_frame(f)
+        time.sleep(0.03)
+    for sensor in (depth_sensor, color_sensor):
+        sensor.stop()
+        sensor.close()
+    del recorder  # the recording is written when the recorder goes
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory) -> Path:
+    """Frame 0 a flat cloth, then the example wrinkled cloth: enough for a quick trial
+    (flat, wrinkled, 3 steps) and one spare."""
+    rng = np.random.default_rng(7)
+    scene = synthetic.example_scene()
+    centre = np.mean(scene.polygon, axis=0)
+    flat = synthetic.SyntheticScene(polygon=tuple(tuple(centre + 1.12 * (np.array(p) - centre))
+                                                  for p in scene.polygon))
+    depth = np.full((SIZE, SIZE), camera_height(), np.float32)
+    frames = [(synthetic.render(flat, rng).rgb, depth)]
+    frames += [(synthetic.render(scene, rng).rgb, depth) for _ in range(5)]
+    path = tmp_path_factory.mktemp("rec") / "cloth.db3"
+    record_db3(path, frames, rs_intrinsics(rs.distortion.brown_conrady, COLOR_COEFFS),
+               rs_intrinsics(rs.distortion.brown_conrady))
+    return path
+
+
+@pytest.fixture(scope="module")
+def hand_eye(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("cal") / "hand_eye.yaml"
+    path.write_text(yaml.safe_dump({"tool_T_cam": robot_model.tool_T_cam().tolist(), "method": "nominal"}))
+    return path
+
+
+def real_overrides(host: str, recording: Path, hand_eye: Path | None = None) -> list[str]:
+    out = ["backend=real", "protocol=quick", "operator=alex", "method=proposed", "strip=false",
+           f"backend.robot.host={host}", "backend.robot.realtime=ignore", "backend.confirm=auto",
+           f"backend.camera.playback={recording}", f"backend.table_z={TABLE_Z}",
+           "backend.robot.observe_q=[" + ",".join(map(str, OBSERVE_Q)) + "]", *FAST]
+    if hand_eye is not None:
+        out.append(f"calibration=file:{hand_eye}")
+    return out
+
+
+def compose_config(*overrides: str):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose("config", overrides=list(overrides))
+
+
+class CellSpy:
+    """Keeps the workcell run_job makes, to look at its motion log afterwards."""
+
+    def __init__(self, monkeypatch, on_make=None) -> None:
+        self.cell: RealWorkcell | None = None
+        self.on_make = on_make
+
+        def make(name, values, operator):
+            self.cell = make_workcell(name, values, operator)
+            if self.on_make:
+                self.on_make(self.cell)
+            return self.cell
+
+        monkeypatch.setattr(flatten.run, "make_workcell", make)
+
+
+def home_first(host: str, recording: Path) -> np.ndarray:
+    """Put the simulated arm at the observe pose (tests must not depend on their order);
+    its joint angles once settled."""
+    spec = TrialSpec.from_config(compose_config(*real_overrides(host, recording)))
+    with make_workcell("real", spec.backend_config, spec.operator) as cell:
+        cell.arm.home()
+        time.sleep(0.5)
+        return cell.arm.q()
+
+
+def joint_angles(host: str) -> np.ndarray:
+    """What the simulator reports, through a connection of its own."""
+    from backends.real.drivers import FrankyDriver
+
+    driver = FrankyDriver(host, "ignore")
+    try:
+        return driver.read().q
+    finally:
+        driver.close()
+
+
+# --- the intrinsics adapter --------------------------------------------------------------------
+
+def _grid_points() -> np.ndarray:
+    xs, ys = np.meshgrid(np.linspace(-0.3, 0.3, 7), np.linspace(-0.3, 0.3, 7))
+    return np.column_stack([xs.ravel(), ys.ravel(), np.full(xs.size, 1.0)]) * np.linspace(0.5, 1.5, 49)[:, None]
+
+
+@pytest.mark.parametrize("model, coeffs, expected", [
+    ("none", (0.1, 0.2, 0.0, 0.0, 0.0), "none"),
+    ("brown_conrady", (0, 0, 0, 0, 0), "none"),
+    ("brown_conrady", (0.08, -0.12, 0.0015, -0.0008, 0.03), "brown_conrady"),
+    ("inverse_brown_conrady", (0, 0, 0, 0, 0), "none"),
+    ("inverse_brown_conrady", (0.08, -0.12, 0.0, 0.0, 0.03), "brown_conrady"),
+    ("modified_brown_conrady", (0.08, -0.12, 0.0, 0.0, 0.03), "brown_conrady"),
+    ("inverse_brown_conrady", (0.08, -0.12, 0.0015, -0.0008, 0.03), "refused"),
+    ("modified_brown_conrady", (0.08, -0.12, 0.0015, -0.0008, 0.03), "refused"),
+    ("kannala_brandt4", (0.05, -0.01, 0.002, -0.0005, 0.0), "kannala_brandt4"),
+    ("ftheta", (0.9, 0, 0, 0, 0), "refused"),
+])
+def test_intrinsics_adapter_matches_the_sdk(model, coeffs, expected):
+    intr = rs_intrinsics(getattr(rs.distortion, model), coeffs, fx=612.3, fy=611.7, size=640)
+    if expected == "kannala_brandt4" and "kannala_brandt4" not in hal.DistortionModel.__args__:
+        expected = "refused"  # flatten.hal has no fisheye model yet
+    if expected == "refused":
+        with pytest.raises(ValueError) as err:
+            intrinsics_from_realsense(intr)
+        assert model in str(err.value) and "\n" not in str(err.value)
+        return
+    ours = intrinsics_from_realsense(intr)
+    assert ours.model == expected
+    assert (ours.width, ours.height, ours.fx, ours.fy) == (640, 640, pytest.approx(612.3), pytest.approx(611.7))
+    points = _grid_points()
+    sdk = np.array([rs.rs2_project_point_to_pixel(intr, list(map(float, p))) for p in points])
+    np.testing.assert_allclose(ours.project(points), sdk, atol=0.01)
+
+
+def test_playback_gives_the_recorded_frames_intrinsics_and_metres(recording):
+    camera = RealSenseCamera(CameraConfig(playback=str(recording), timeout_s=1.0))
+    try:
+        intr = camera.intrinsics
+        assert intr.model == "brown_conrady" and intr.fx == FX and intr.cy == (SIZE - 1) / 2 + 3.0
+        np.testing.assert_allclose(intr.coeffs, COLOR_COEFFS, rtol=1e-6)  # float32 in the SDK
+        first = camera.capture()
+        assert first.rgb.shape == (SIZE, SIZE, 3) and first.depth.shape == (SIZE, SIZE)
+        centre = first.depth[SIZE // 2 - 50:SIZE // 2 + 50, SIZE // 2 - 50:SIZE // 2 + 50]
+        assert np.nanmedian(centre) == pytest.approx(camera_height(), abs=0.001)  # metres, 1 mm units
+        for _ in range(5):
+            camera.capture()
+        with pytest.raises(hal.BackendError, match="no more frames"):
+            camera.capture()
+    finally:
+        camera.close()
+
+
+# --- config, operator prompts, reflexes (no simulator) --------------------------------------------
+
+def test_config_refuses_what_leaves_the_envelope(recording):
+    values = TrialSpec.from_config(compose_config(*real_overrides("127.0.0.1", recording))).backend_config
+    check_backend_config("real", values)
+    cases = [
+        ("press", "press_force", 50.0, "backend.press.press_force=50.0 exceeds backend.safety.max_press_force"),
+        ("press", "drag_speed", 0.5, "backend.press.drag_speed=0.5 exceeds backend.safety.max_speed"),
+        ("safety", "max_speed", 1.0, "backend.safety.max_speed must be in (0, 0.25] (a hard limit)"),
+        ("safety", "max_press_force", 30.0, "backend.safety.max_press_force must be in (0, 20.0]"),
+        ("robot", "collision_torque_nm", [90.0] * 7, "backend.robot.collision_torque_nm=90.0 exceeds"),
+        ("robot", "driver", "ros", "backend.robot.driver must be franky or panda_py"),
+        ("robot", "hots", "x", "unknown key backend.robot.hots"),
+        ("camera", "playback", "/nowhere/x.db3", "no such recording"),
+    ]
+    for group, key, value, message in cases:
+        bad = {**values, group: {**values[group], key: value}}
+        with pytest.raises(UsageError, match=None) as err:
+            check_backend_config("real", bad)
+        assert message in str(err.value) and "\n" not in str(err.value), str(err.value)
+
+
+def test_operator_prompts_wait_for_the_person_or_answer_themselves():
+    out = io.StringIO()
+    OperatorConsole("ask", stdin=io.StringIO("\n"), stdout=out).confirm("lay the cloth flat")
+    assert "lay the cloth flat" in out.getvalue() and "press Enter" in out.getvalue()
+    with pytest.raises(hal.BackendError, match="backend.confirm=auto"):
+        OperatorConsole("ask", stdin=io.StringIO(""), stdout=io.StringIO()).confirm("step 1")
+    stdin = io.StringIO("never read\n")
+    OperatorConsole("auto", stdin=stdin, stdout=io.StringIO()).confirm("step 1")
+    assert stdin.tell() == 0
+    style = CrumpleStyle(name="alex", picks=(2, 2))
+    a = wrinkle_instructions(style, np.random.default_rng(3))
+    assert a == wrinkle_instructions(style, np.random.default_rng(3)) and a.count("lift") == 2
+
+
+class FakeDriver(ArmDriver):
+    """A driver that fails on cue, for the arm's error paths."""
+
+    name = "fake"
+
+    def __init__(self, fail_with: Exception | None, recover_ok: bool = True) -> None:
+        self.fail_with, self.recover_ok = fail_with, recover_ok
+        self.T = np.eye(4)
+        self.T[:3, :3] = np.diag([1.0, -1.0, -1.0])
+        self.T[:3, 3] = [0.45, 0.0, 0.35]
+        self.recovered = self.stopped = 0
+
+    def read(self) -> Reading:
+        return Reading(O_T_EE=self.T.copy(), q=np.array(OBSERVE_Q), F_T_EE=np.eye(4), wrench=np.zeros(6))
+
+    def set_collision(self, torque_nm, force_n) -> None:
+        self.collision = (tuple(torque_nm), tuple(force_n))
+
+    def move_joints(self, q, speed) -> None:
+        pass
+
+    def impedance(self, stiffness, error_clip, period, q_posture, friction) -> ImpedanceSession:
+        driver = self
+
+        class Session(ImpedanceSession):
+            ticks = 0
+
+            def set_target(self, O_T_EE, twist=None):
+                driver.T = np.asarray(O_T_EE)
+
+            def tick(self):
+                self.ticks += 1
+                if self.ticks == 20 and driver.fail_with is not None:
+                    raise driver.fail_with
+                return driver.read()
+
+            def close(self):
+                pass
+
+        return Session()
+
+    def stop(self) -> None:
+        self.stopped += 1
+
+    def recover(self) -> bool:
+        self.recovered += 1
+        return self.recover_ok
+
+
+@pytest.mark.parametrize("error, kind", [(Reflex("cartesian_reflex"), None),
+                                         (ConnectionLost("connection to the robot lost (UDP)"), "hardware")])
+def test_reflexes_are_recovered_and_lost_connections_end_the_trial(error, kind, recording):
+    from backends.real.arm import RealArm
+    from backends.real.safety import Envelope
+
+    config = RealConfig.from_dict({"table_z": TABLE_Z, "robot": {"control_period_s": 0.001},
+                                   "press": {"move_speed": 0.1, "descend_speed": 0.1, "drag_speed": 0.1}})
+    driver = FakeDriver(error)
+    arm = RealArm(driver, config, Envelope(config.safety, config.table_z))
+    assert driver.collision == (config.robot.collision_torque_nm, config.robot.collision_force_n)  # from config
+    result = arm.press_drag(np.array([0.45, 0.0, TABLE_Z]), np.array([1.0, 0.0, 0.0]), 0.05)
+    assert not result.completed
+    if kind is None:
+        assert driver.recovered == 1 and arm.trouble is None and "reflex" in result.message
+        assert arm.press_drag(np.array([0.45, 0.0, TABLE_Z]), np.array([0.0, 1.0, 0.0]), 0.05).completed is False
+    else:
+        assert driver.recovered == 0 and arm.trouble.kind == kind and "connection" in arm.trouble.message
+
+
+# --- against franky-sim -----------------------------------------------------------------------
+
+def test_a_quick_trial_runs_through_franky_and_pyrealsense2(sim, recording, hand_eye, tmp_path, monkeypatch):
+    spy = CellSpy(monkeypatch)
+    t0 = time.perf_counter()
+    record = flatten.run.run_job(compose_config(*real_overrides(sim.host, recording, hand_eye)), tmp_path)
+    wall = time.perf_counter() - t0
+    on_disk = json.loads((tmp_path / "results.json").read_text())
+    assert on_disk["stop_reason"] == record["stop_reason"] == "max_steps", record["stop_reason"]
+    assert on_disk["steps"] == 3 and on_disk["backend"] == "real" and len(on_disk["actions"]) == 3
+    cell = spy.cell
+    assert len(cell.console.prompts) == 2  # step 1 and step 3, answered by backend.confirm=auto
+    kinds = [m.kind for m in cell.arm.log]
+    assert kinds == ["home", "home"] + ["press_drag", "home"] * 3, kinds
+    drags = [m for m in cell.arm.log if m.kind == "press_drag"]
+    for motion, action in zip(drags, on_disk["actions"]):
+        c = {k: np.array(v) for k, v in motion.commanded.items() if isinstance(v, list)}
+        assert motion.outcome == "ok" and not motion.dry_run
+        np.testing.assert_allclose(c["start"], action["start_base"])
+        press, drag, lift = motion.phase("press"), motion.phase("drag"), motion.phase("lift")
+        # where the simulator reported the tool: at depth over the start, dragged to the
+        # end along the commanded direction, lifted
+        # (within 3 mm: the simulated joints have friction, the impedance no integrator)
+        np.testing.assert_allclose(press[-1], c["press"], atol=0.003)
+        np.testing.assert_allclose(drag[-1], c["drag_end"], atol=0.003)
+        np.testing.assert_allclose(lift[-1][:2], c["lift"][:2], atol=0.003)
+        assert lift[-1][2] > c["press"][2] + 0.03  # lifted clear (a fast move: it may not settle)
+        assert np.linalg.norm(drag[-1][:2] - press[-1][:2]) == pytest.approx(0.05, abs=0.004)
+        assert abs(drag[:, 2] - c["press"][2]).max() < 0.004  # the finger stayed down while dragging
+        t = np.array([s[0] for s in motion.samples])
+        p = np.array([s[2:5] for s in motion.samples])
+        speed = np.linalg.norm(p[10:] - p[:-10], axis=1) / (t[10:] - t[:-10])  # over ~0.1 s
+        assert speed.max() < 0.2 * 1.25  # never much faster than asked (0.2 m/s peak)
+    for motion in cell.arm.log:
+        if motion.kind == "home":
+            np.testing.assert_allclose(motion.q_end, OBSERVE_Q, atol=0.005)
+    print(f"franky-sim start-up {sim.startup_s:.1f} s; quick trial {wall:.1f} s")
+
+
+def test_out_of_envelope_commands_are_refused_and_nothing_moves(sim, recording):
+    spec = TrialSpec.from_config(compose_config(*real_overrides(sim.host, recording)))
+    with make_workcell("real", spec.backend_config, spec.operator) as cell:
+        arm = cell.arm
+        arm.home()
+        time.sleep(0.5)  # let the simulated arm settle
+        q0, n0 = arm.q(), len(arm.log)
+        down = np.array([1.0, 0.0, 0.0])
+        surface = np.array([0.45, 0.0, TABLE_Z])
+        bad_drags = [
+            (np.array([0.95, 0.0, TABLE_Z]), down, 0.05, "outside the workspace box (x must be"),
+            (np.array([0.45, 0.5, TABLE_Z]), down, 0.05, "(y must be"),
+            (surface, down, 0.5, "drag distance 0.500 m"),
+            (surface, down, -0.02, "drag distance -0.020 m"),
+            (np.array([0.70, 0.0, TABLE_Z]), down, 0.10, "press_drag (drag_end)"),  # the drag leaves the box
+            (surface, np.array([0.6, 0.0, -0.8]), 0.05, "not a horizontal unit vector"),
+            (surface, np.array([2.0, 0.0, 0.0]), 0.05, "not a horizontal unit vector"),
+            (np.array([0.45, 0.0, TABLE_Z - 0.05]), down, 0.05, "(z must be"),  # pressing into the table
+            (np.array([0.45, 0.0, TABLE_Z + 0.7]), down, 0.05, "(z must be"),
+            (np.array([np.nan, 0.0, TABLE_Z]), down, 0.05, "not a finite 3-D point"),
+        ]
+        for start, direction, distance, reason in bad_drags:
+            refusal = arm.press_refusal(start, direction, distance)  # what the procedure asks first
+            assert refusal is not None and reason in refusal and cell.health() is None
+            result = arm.press_drag(start, direction, distance)  # ... and press_drag refuses anyway
+            assert not result.completed and reason in result.message, (reason, result.message)
+            assert "\n" not in result.message and result.message.startswith("refused")
+            assert cell.health() == result.message and cell.trouble_kind == "safety"
+            arm.trouble = None  # the procedure would have ended the trial here
+        assert arm.press_refusal(surface, down, 0.05) is None
+        far = arm.tool_pose()
+        far[:3, 3] = [0.45, 0.0, TABLE_Z + 0.9]
+        tilted = arm.tool_pose()
+        tilted[:3, :3] = tilted[:3, :3] @ np.array([[1, 0, 0], [0, 0.5, -0.866], [0, 0.866, 0.5]])
+        for pose, reason in ((far, "outside the workspace box"), (tilted, "deg from straight down")):
+            with pytest.raises(SafetyError, match="refused move_to") as err:
+                arm.move_to(pose)
+            assert reason in str(err.value) and not arm.reachable(pose)
+        arm.observe_q = np.array([1.4, *OBSERVE_Q[1:]])  # a taught pose beside the table (y ~ 0.37 m)
+        arm._observe_checked = False
+        with pytest.raises(SafetyError, match="refused home"):
+            arm.home()
+        time.sleep(0.3)
+        np.testing.assert_allclose(arm.q(), q0, atol=2e-3)  # the simulated arm did not move (a motion: cm)
+        assert all(m.outcome.startswith("refused") for m in arm.log[n0:] if m.kind == "press_drag")
+        assert not any(m.samples for m in arm.log[n0:])
+
+
+def test_calibration_ground_truth_is_refused_without_a_nominal_mounting(sim, recording, tmp_path, monkeypatch):
+    spy = CellSpy(monkeypatch)
+    with pytest.raises(UsageError) as err:
+        flatten.run.run_job(compose_config(*real_overrides(sim.host, recording)), tmp_path)
+    assert str(err.value) == NO_CALIBRATION and "\n" not in NO_CALIBRATION
+    assert spy.cell.arm.log == [] and spy.cell.console.prompts == []  # before any prompt or motion
+    assert not (tmp_path / "results.json").exists()
+
+
+def test_dry_run_runs_everything_but_motion(sim, recording, hand_eye, tmp_path, monkeypatch):
+    q0 = home_first(sim.host, recording)
+    spy = CellSpy(monkeypatch)
+    record = flatten.run.run_job(compose_config(*real_overrides(sim.host, recording, hand_eye),
+                                                "backend.dry_run=true"), tmp_path)
+    assert record["stop_reason"] == "max_steps" and record["steps"] == 3
+    log = spy.cell.arm.log
+    assert [m.kind for m in log].count("press_drag") == 3
+    assert all(m.dry_run and not m.samples for m in log)
+    np.testing.assert_allclose(joint_angles(sim.host), q0, atol=2e-3)  # (the simulator settles by ~1e-3)
+
+
+def test_ctrl_c_stops_the_arm_and_keeps_the_trial(sim, recording, hand_eye, tmp_path, monkeypatch):
+    home_first(sim.host, recording)
+
+    after = []
+
+    def on_make(cell):
+        press_drag = cell.arm.press_drag
+
+        def interrupted(*args):
+            threading.Timer(0.8, os.kill, (os.getpid(), signal.SIGINT)).start()  # Ctrl-C, mid-motion
+            result = press_drag(*args)
+            after.append(cell.arm.q())
+            time.sleep(0.3)
+            after.append(cell.arm.q())
+            return result
+
+        cell.arm.press_drag = interrupted
+
+    spy = CellSpy(monkeypatch, on_make)
+    record = flatten.run.run_job(compose_config(*real_overrides(sim.host, recording, hand_eye)), tmp_path)
+    on_disk = json.loads((tmp_path / "results.json").read_text())
+    print("stop_reason:", on_disk["stop_reason"])
+    assert "Ctrl-C" in on_disk["stop_reason"] and record["steps"] == 0 and on_disk["coverage"]
+    arm = spy.cell.arm
+    assert arm.trouble.kind == "interrupted" and spy.cell.trouble_kind == "interrupted"
+    motion = arm.log[-1]
+    assert motion.kind == "press_drag" and "Ctrl-C" in motion.outcome and motion.samples
+    np.testing.assert_allclose(after[1], after[0], atol=2e-3)  # stopped, not still going
+    with pytest.raises(hal.BackendError, match="not sent"):
+        arm.home()  # nothing moves after Ctrl-C
+
+
+def test_a_dropped_connection_ends_the_trial_with_a_clear_reason(own_sim, recording, hand_eye, tmp_path,
+                                                                 monkeypatch):
+    calls = []
+
+    def on_make(cell):
+        press_drag = cell.arm.press_drag
+
+        def kill_on_second(*args):
+            calls.append(time.perf_counter())
+            if len(calls) == 2:
+                threading.Timer(0.5, own_sim.kill).start()  # the simulator dies mid-motion
+            return press_drag(*args)
+
+        cell.arm.press_drag = kill_on_second
+
+    spy = CellSpy(monkeypatch, on_make)
+    record = flatten.run.run_job(compose_config(*real_overrides(own_sim.host, recording, hand_eye)), tmp_path)
+    on_disk = json.loads((tmp_path / "results.json").read_text())
+    print("stop_reason:", on_disk["stop_reason"])
+    assert "connection to the robot lost" in on_disk["stop_reason"], on_disk["stop_reason"]
+    assert "\n" not in on_disk["stop_reason"] and record["steps"] == 1 and len(on_disk["actions"]) == 1
+    assert spy.cell.trouble_kind == "hardware"
+    with pytest.raises(hal.BackendError, match="connection to the robot lost"):
+        spy.cell.observe()
+
+
+def test_a_connection_lost_while_homing_is_a_clear_one_line_error(own_sim, recording, hand_eye, tmp_path,
+                                                                   monkeypatch):
+    def on_make(cell):
+        press_drag = cell.arm.press_drag
+
+        def kill_after_first(*args):
+            result = press_drag(*args)
+            threading.Timer(0.3, own_sim.kill).start()  # dies during the joint motion home
+            return result
+
+        cell.arm.press_drag = kill_after_first
+
+    CellSpy(monkeypatch, on_make)
+    cfg = compose_config(*real_overrides(own_sim.host, recording, hand_eye))
+    try:
+        record = flatten.run.run_job(cfg, tmp_path)
+    except hal.BackendError as err:  # flatten.procedure lets a BackendError out of the trial
+        message = str(err)
+        assert not (tmp_path / "results.json").exists()
+    else:  # ... or keeps the trial's record (the change proposed with this backend)
+        message = record["stop_reason"]
+        assert json.loads((tmp_path / "results.json").read_text())["stop_reason"] == message
+        assert message.startswith("hardware: ") and record["steps"] == 0
+    print("error:", message)
+    assert "connection to the robot lost" in message and "\n" not in message
