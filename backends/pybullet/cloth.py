@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
+from flatten.cloth_health import HealthLimits, cloth_fault
+
 from ._quiet import connect, p
 
 __all__ = ["BulletCloth", "BulletClothParams", "grid_mesh", "write_obj"]
@@ -304,27 +306,9 @@ class BulletCloth:
         return self._fault
 
     def _check(self) -> str | None:
-        prm, x = self.params, self._x
-        bad = ~np.isfinite(x).all(axis=1)
-        if bad.any():
-            return f"cloth blew up: {int(bad.sum())} node positions are NaN/inf (first: node {int(np.argmax(bad))})"
-        horiz = np.hypot(x[:, 0] - self.center_xy[0], x[:, 1] - self.center_xy[1])
-        i = int(np.argmax(horiz))
-        if horiz[i] > prm.blowup_distance:
-            return f"cloth blew up: node {i} is {horiz[i]:.3g} m from the cloth centre (bound {prm.blowup_distance} m)"
-        height = x[:, 2] - self.table_z
-        i = int(np.argmax(height))
-        if height[i] > prm.blowup_distance:
-            return f"cloth blew up: node {i} is {height[i]:.3g} m above the table (bound {prm.blowup_distance} m)"
-        i = int(np.argmin(height))
-        if height[i] < -prm.sink_tolerance:
-            return f"cloth sank through the table: node {i} is {-height[i] * 1000:.1f} mm below it"
-        ratio = np.linalg.norm(x[self._edge_i] - x[self._edge_j], axis=1) / self._rest_len
-        i = int(np.argmax(ratio))
-        if ratio[i] > prm.max_stretch_ratio:
-            return (f"cloth over-stretched: edge {int(self._edge_i[i])}-{int(self._edge_j[i])} is "
-                    f"{ratio[i]:.2f}x its rest length (bound {prm.max_stretch_ratio}x)")
-        return None
+        prm = self.params
+        return cloth_fault(self._x, self.center_xy, self.table_z, (self._edge_i, self._edge_j), self._rest_len,
+                           HealthLimits(prm.blowup_distance, prm.sink_tolerance, prm.max_stretch_ratio))
 
     def flat_area(self) -> float:
         return float(self.params.size_m ** 2)

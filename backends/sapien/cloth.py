@@ -24,6 +24,8 @@ from dataclasses import dataclass, fields
 import numpy as np
 import warp as wp
 
+from flatten.cloth_health import HealthLimits, cloth_fault
+
 __all__ = ["ClothParams", "Finger", "WarpCloth", "bench_cloth"]
 
 
@@ -970,28 +972,8 @@ class WarpCloth:
 
     def _check(self) -> str | None:
         p = self.params
-        x = self._x.numpy()
-        bad = ~np.isfinite(x).all(axis=1)
-        if bad.any():
-            return f"cloth blew up: {int(bad.sum())} vertex positions are NaN/inf (first: vertex {int(np.argmax(bad))})"
-        horiz = np.hypot(x[:, 0] - self.center_xy[0], x[:, 1] - self.center_xy[1])
-        i = int(np.argmax(horiz))
-        if horiz[i] > p.blowup_distance:
-            return f"cloth blew up: vertex {i} is {horiz[i]:.3g} m from the cloth centre (bound {p.blowup_distance} m)"
-        height = x[:, 2] - self.table_z
-        i = int(np.argmax(height))
-        if height[i] > p.blowup_distance:
-            return f"cloth blew up: vertex {i} is {height[i]:.3g} m above the table (bound {p.blowup_distance} m)"
-        i = int(np.argmin(height))
-        if height[i] < -p.sink_tolerance:
-            return f"cloth sank through the table: vertex {i} is {-height[i] * 1000:.1f} mm below it"
-        e = x[self._edge_i] - x[self._edge_j]
-        ratio = np.sqrt((e * e).sum(axis=1)) / p.spacing
-        i = int(np.argmax(ratio))
-        if ratio[i] > p.max_stretch_ratio:
-            return (f"cloth over-stretched: edge {int(self._edge_i[i])}-{int(self._edge_j[i])} is "
-                    f"{ratio[i]:.2f}x its rest length (bound {p.max_stretch_ratio}x)")
-        return None
+        return cloth_fault(self._x.numpy(), self.center_xy, self.table_z, (self._edge_i, self._edge_j), p.spacing,
+                           HealthLimits(p.blowup_distance, p.sink_tolerance, p.max_stretch_ratio))
 
     def max_stretch(self) -> float:
         x = self._x.numpy()

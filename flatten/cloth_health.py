@@ -1,0 +1,46 @@
+"""The one test of a simulated cloth's state that every backend runs after its steps."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class HealthLimits:
+    blowup_distance: float  # m from the cloth's centre, or above the table
+    sink_tolerance: float  # m below the table top
+    max_stretch_ratio: float  # edge length / rest length
+
+
+def cloth_fault(
+    x: np.ndarray,
+    center_xy: np.ndarray,
+    table_z: float,
+    edges: tuple[np.ndarray, np.ndarray],
+    rest_length: np.ndarray | float,
+    limits: HealthLimits,
+) -> str | None:
+    """None for a sane cloth, else a one-line reason (NaN, flung away, sunk, torn)."""
+    bad = ~np.isfinite(x).all(axis=1)
+    if bad.any():
+        return f"cloth blew up: {int(bad.sum())} vertex positions are NaN/inf (first: vertex {int(np.argmax(bad))})"
+    horiz = np.hypot(x[:, 0] - center_xy[0], x[:, 1] - center_xy[1])
+    i = int(np.argmax(horiz))
+    if horiz[i] > limits.blowup_distance:
+        return f"cloth blew up: vertex {i} is {horiz[i]:.3g} m from the cloth centre (bound {limits.blowup_distance} m)"
+    height = x[:, 2] - table_z
+    i = int(np.argmax(height))
+    if height[i] > limits.blowup_distance:
+        return f"cloth blew up: vertex {i} is {height[i]:.3g} m above the table (bound {limits.blowup_distance} m)"
+    i = int(np.argmin(height))
+    if height[i] < -limits.sink_tolerance:
+        return f"cloth sank through the table: vertex {i} is {-height[i] * 1000:.1f} mm below it"
+    a, b = edges
+    ratio = np.linalg.norm(x[a] - x[b], axis=1) / rest_length
+    i = int(np.argmax(ratio))
+    if ratio[i] > limits.max_stretch_ratio:
+        return (f"cloth over-stretched: edge {int(a[i])}-{int(b[i])} is "
+                f"{ratio[i]:.2f}x its rest length (bound {limits.max_stretch_ratio}x)")
+    return None
