@@ -7,8 +7,13 @@ OpenCV and the FFTs are single-threaded) so that the figures compare across mach
 
 from __future__ import annotations
 
-import json
 import os
+
+# One core means one thread: a BLAS pool of several threads pinned to one CPU thrashes
+# (2-3x slower here). Set before numpy is imported.
+os.environ.update({k: os.environ.get(k, "1") for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")})
+
+import json  # noqa: E402
 import sys
 import tempfile
 import time
