@@ -47,7 +47,12 @@ def chain_error_mm(cell: Workcell, tool_T_cam: np.ndarray, n: int = 40, seed: in
 def calibrate(cell: Workcell, board: Chessboard, params: CalibrationParams, out: Path, seed: int = 0) -> dict[str, Any]:
     t0 = time.perf_counter()
     base_T_board = cell.show_chessboard(board)
-    target = (base_T_board @ np.r_[board.center(), 1.0])[:3]
+    if base_T_board is not None:
+        target = (base_T_board @ np.r_[board.center(), 1.0])[:3]
+    else:  # a person laid the board under the camera: aim at the table point in the middle of the view
+        frame = cell.observe()
+        centre = ((frame.intrinsics.width - 1) / 2, (frame.intrinsics.height - 1) / 2)
+        target = pixel_to_base(centre, frame.intrinsics, frame.base_T_cam, cell.table_z)
     poses = plan_views(target, cell.tool_T_cam, params, np.random.default_rng(seed), cell.arm.reachable)
     calibrator = Calibrator(board, params)
     views = calibrator.collect(poses, cell.arm.move_to, cell.arm.tool_pose, cell.camera.capture)
