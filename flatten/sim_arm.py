@@ -373,12 +373,17 @@ class ImpedanceArm(hal.Arm):
             self.controller.state.pose_error[:3]))
 
     def reachable(self, base_T_tool: np.ndarray) -> bool:
-        """IK converges within the joint limits from the observe configuration."""
-        try:
-            self.model.solve_ik(np.asarray(base_T_tool, float), self.observe_configuration())
-        except IKError:
-            return False
-        return True
+        """IK converges within the joint limits from one of a few seeds (a local solver can
+        miss a reachable pose from one seed: (0.29, 0.24) on the table failed from the
+        observe configuration and solved from the ready one)."""
+        target = np.asarray(base_T_tool, float)
+        for seed in (self.observe_configuration(), robot_model.Q_READY, self.q()):
+            try:
+                self.model.solve_ik(target, np.asarray(seed, float))
+                return True
+            except IKError:
+                continue
+        return False
 
     def press_refusal(self, start, direction, distance: float) -> str | None:
         """Both ends of the drag must be on the table and within the arm's reach: a press
