@@ -84,6 +84,19 @@ class ArmDriver(ABC):
     def close(self) -> None:
         pass
 
+    def _translate(self, err: BaseException) -> BackendError:
+        """The client library's exception as a one-line BackendError (drivers refine it)."""
+        return BackendError(f"robot error ({type(err).__name__}: {_one_line(err)})")
+
+    def _call(self, fn, *args):
+        """fn(*args), with the library's exceptions turned into BackendErrors."""
+        try:
+            return fn(*args)
+        except BackendError:
+            raise
+        except Exception as err:
+            raise self._translate(err) from None
+
 
 # --- franky-control ------------------------------------------------------------------------
 
@@ -127,14 +140,6 @@ class FrankyDriver(ArmDriver):
         if isinstance(err, BackendError):
             return err
         return BackendError(f"robot error ({type(err).__name__}: {text})")
-
-    def _call(self, fn, *args):
-        try:
-            return fn(*args)
-        except BackendError:
-            raise
-        except Exception as err:
-            raise self._translate(err) from None
 
     def read(self) -> Reading:
         def get() -> Reading:
@@ -260,14 +265,6 @@ class PandaPyDriver(ArmDriver):
         if any(k in text for k in ("UDP", "TCP", "Network", "network", "Connection")):
             return ConnectionLost(f"connection to the robot lost ({text})")
         return Reflex(text)
-
-    def _call(self, fn, *args):
-        try:
-            return fn(*args)
-        except BackendError:
-            raise
-        except Exception as err:
-            raise self._translate(err) from None
 
     def read(self) -> Reading:
         def get() -> Reading:
