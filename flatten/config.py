@@ -103,7 +103,9 @@ class TrialSpec:
         return load_hand_eye(Path(self.calibration[len("file:"):]))
 
     def policy_params(self) -> dict[str, Any]:
+        from flatten.policies import policy_fields
+
         params = dict(self.method_params) | {"segment": self.segment}
-        if self.method == "proposed":
+        if "gabor" in policy_fields(self.method):  # the perception's own settings, where a method uses them
             params["gabor"] = self.gabor
         return params

@@ -17,7 +17,7 @@ from flatten.geometry import depth_at, direction_to_base, pixel_to_base
 from flatten.hal import BackendError, DragResult, Frame, Workcell
 from flatten.metrics import FLAT_THRESHOLD, coverage, is_flat, relative_coverage
 from flatten.perception import NoClothError
-from flatten.policies import Action, Observation, Policy
+from flatten.policies import Action, Observation, Policy, TrialStop
 from flatten.segmentation import SegmentParams, segment_cloth
 
 
@@ -104,12 +104,18 @@ def run_trial(
 
     result = TrialResult(full_coverage=0.0, initial_coverage=0.0, coverage=[], relative_coverage=[], steps=0,
                          success=False, stop_reason="", wall_time_s=0.0)
+    begin, end = getattr(policy, "begin_trial", None), getattr(policy, "end_trial", None)
     try:
+        if begin is not None:
+            begin(workcell)
         _run_steps(workcell, policy, protocol, look, wrinkle_rng, policy_rng, observer, result)
     except BackendError as err:  # a lost connection, Ctrl-C at a prompt, ... mid-trial: keep the record
         result.stop_reason = f"{workcell.trouble_kind}: {err}"
     except KeyboardInterrupt:
         result.stop_reason = "interrupted: Ctrl-C"
+    finally:
+        if end is not None:
+            end()
     result.wall_time_s = time.perf_counter() - t0
     return result
 
@@ -141,6 +147,9 @@ def _run_steps(workcell: Workcell, policy: Policy, protocol: ProtocolParams, loo
                                             base_T_cam=frame.base_T_cam, mask=mask), policy_rng)
         except NoClothError as err:
             result.stop_reason = f"no_cloth: {err}"
+            break
+        except TrialStop as err:  # the policy ends the trial (a person's timeout, a replay run out)
+            result.stop_reason = f"{err.kind}: {err}"
             break
         start = pixel_to_base(action.pixel, frame.intrinsics, frame.base_T_cam, workcell.table_z,
                               depth_at(frame.depth, action.pixel))

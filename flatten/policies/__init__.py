@@ -4,12 +4,12 @@ from __future__ import annotations
 
 from typing import Any
 
-from flatten.policies.base import Action, Observation, Policy
+from flatten.policies.base import Action, Observation, Policy, TrialStop
 from flatten.policies.heuristic import HeuristicPolicy
 from flatten.policies.proposed import ProposedPolicy
 from flatten.policies.random_point import RandomPolicy
 
-__all__ = ["Action", "Observation", "Policy", "make_policy", "policy_names"]
+__all__ = ["Action", "Observation", "Policy", "TrialStop", "make_policy", "policy_fields", "policy_names"]
 
 
 def _registry() -> dict[str, type]:
@@ -18,6 +18,12 @@ def _registry() -> dict[str, type]:
 
 def policy_names() -> list[str]:
     return sorted(_registry())
+
+
+def policy_fields(name: str) -> set[str]:
+    """The parameters the policy called `name` takes (empty for an unknown name)."""
+    cls = _registry().get(name)
+    return set(cls.__dataclass_fields__) - {"name"} if cls is not None else set()
 
 
 def make_policy(name: str, **params: Any) -> Policy:

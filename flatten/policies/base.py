@@ -48,9 +48,23 @@ class Action:
 
 
 class Policy(Protocol):
+    """`act` is all a policy must have. A policy that needs more than the image may also
+    define `begin_trial(workcell)` (called once, before step 1: a privileged oracle keeps
+    the simulator's ground truth, a person's web page starts) and `end_trial()` (called
+    when the trial ends, however it ends)."""
+
     name: str
 
     def act(self, obs: Observation, rng: np.random.Generator) -> Action: ...
+
+
+class TrialStop(Exception):
+    """Raised by `act` to end the trial cleanly, keeping the steps done so far: the
+    trial's stop_reason becomes "KIND: message" (e.g. "timeout: no click in 300 s")."""
+
+    def __init__(self, kind: str, message: str) -> None:
+        super().__init__(message)
+        self.kind = kind
 
 
 def random_unit(rng: np.random.Generator) -> tuple[float, float]:
