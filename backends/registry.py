@@ -10,6 +10,7 @@ from flatten.hal import Workcell
 from flatten.operators import CrumpleStyle
 
 BACKENDS = ("sapien", "pybullet", "real")
+SIMULATED = ("sapien", "pybullet")  # the backends with a ground truth (privileged methods run only there)
 
 
 def check_backend(name: str) -> None:

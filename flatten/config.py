@@ -106,6 +106,9 @@ class TrialSpec:
         from flatten.policies import policy_fields
 
         params = dict(self.method_params) | {"segment": self.segment}
-        if "gabor" in policy_fields(self.method):  # the perception's own settings, where a method uses them
+        takes = policy_fields(self.method)
+        if "gabor" in takes:  # the perception's own settings, where a method uses them
             params["gabor"] = self.gabor
+        if "drag_distance_m" in takes:  # a method that plans the drag needs its length
+            params["drag_distance_m"] = self.protocol.drag_distance_m
         return params

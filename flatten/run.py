@@ -22,12 +22,12 @@ import numpy as np
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from backends.registry import check_backend_config, make_workcell
+from backends.registry import SIMULATED, check_backend_config, make_workcell
 from flatten.cli import UsageError, fail
 from flatten.config import CONF_DIR, GROUPS, TrialSpec, check_choice
 from flatten.hal import BackendError, Frame
 from flatten.perception import NoClothError
-from flatten.policies import Action, make_policy
+from flatten.policies import Action, make_policy, policy_class
 from flatten.procedure import StepRecord, run_trial
 from flatten.record import Observers, RecordConfig, Recorder
 from flatten.record.recorder import overlay_for
@@ -188,7 +188,18 @@ def prevalidate(argv: list[str]) -> None:
             raise UsageError(" ".join(lines[:2])[:300]) from None
     spec = TrialSpec.from_config(cfg)
     check_backend_config(spec.backend, spec.backend_config)
+    check_method_backend(spec.method, spec.backend)
+    try:
+        make_policy(spec.method, **spec.policy_params())  # its parameters' own checks (nothing starts)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
     check_run_keys(cfg)
+
+
+def check_method_backend(method: str, backend: str) -> None:
+    """A privileged method (the oracle reads the simulator's cloth mesh) on a real cell."""
+    if getattr(policy_class(method), "needs_simulation", False) and backend not in SIMULATED:
+        raise UsageError(f"method={method} needs a simulator's ground truth; use backend={' or backend='.join(SIMULATED)}")
 
 
 # Launchers that come with an extra of their own (pyproject.toml), and the module each needs.

@@ -289,6 +289,11 @@ class BulletCloth:
     def positions(self) -> np.ndarray:
         return self._x.copy()
 
+    def rest_positions(self) -> np.ndarray:
+        """The flat cloth of reset_flat, on the table (vertex order as positions())."""
+        verts, _ = grid_mesh(self.params.resolution, self.params.size_m)
+        return verts + np.array([*self.center_xy, self.table_z])
+
     def faces(self) -> np.ndarray:
         return self._faces
 

@@ -151,6 +151,7 @@ class PyBulletWorkcell(SimulatedWorkcell):
         image from the segmentation buffer."""
         seg = self.camera.last_segmentation
         return {"vertices": self.cloth.positions(), "faces": self.cloth.faces().copy(),
+                "rest_vertices": self.cloth.rest_positions(),
                 "segmentation_id": self._cloth_body,
                 "mask": None if seg is None or self._cloth_body is None else seg == self._cloth_body}
 

@@ -787,6 +787,10 @@ class WarpCloth:
     def velocities(self) -> np.ndarray:
         return self._v.numpy().astype(np.float64)
 
+    def rest_positions(self) -> np.ndarray:
+        """The flat cloth of reset_flat (vertex order as positions())."""
+        return self._rest.astype(np.float64)
+
     def faces(self) -> np.ndarray:
         return self._faces
 

@@ -148,7 +148,7 @@ class SapienWorkcell(SimulatedWorkcell):
 
     def ground_truth(self) -> dict[str, Any]:
         return {"vertices": self.cloth.positions(), "faces": self.cloth.faces(),
-                "segmentation_id": self.visual.entity_id}
+                "rest_vertices": self.cloth.rest_positions(), "segmentation_id": self.visual.entity_id}
 
 
 def make_sapien_workcell(values: dict[str, Any], operator: CrumpleStyle) -> SapienWorkcell:

@@ -2,28 +2,35 @@
 
 from __future__ import annotations
 
+from dataclasses import fields
 from typing import Any
 
 from flatten.policies.base import Action, Observation, Policy, TrialStop
 from flatten.policies.heuristic import HeuristicPolicy
+from flatten.policies.oracle import OraclePolicy
 from flatten.policies.proposed import ProposedPolicy
 from flatten.policies.random_point import RandomPolicy
 
-__all__ = ["Action", "Observation", "Policy", "TrialStop", "make_policy", "policy_fields", "policy_names"]
+__all__ = ["Action", "Observation", "Policy", "TrialStop", "make_policy", "policy_class", "policy_fields", "policy_names"]
 
 
 def _registry() -> dict[str, type]:
-    return {"proposed": ProposedPolicy, "random": RandomPolicy, "heuristic": HeuristicPolicy}
+    return {"proposed": ProposedPolicy, "random": RandomPolicy, "heuristic": HeuristicPolicy,
+            "oracle": OraclePolicy}
 
 
 def policy_names() -> list[str]:
     return sorted(_registry())
 
 
+def policy_class(name: str) -> type | None:
+    return _registry().get(name)
+
+
 def policy_fields(name: str) -> set[str]:
     """The parameters the policy called `name` takes (empty for an unknown name)."""
     cls = _registry().get(name)
-    return set(cls.__dataclass_fields__) - {"name"} if cls is not None else set()
+    return {f.name for f in fields(cls) if f.init and f.name != "name"} if cls is not None else set()
 
 
 def make_policy(name: str, **params: Any) -> Policy:
@@ -36,5 +43,5 @@ def make_policy(name: str, **params: Any) -> Policy:
     try:
         return cls(**params)
     except TypeError as err:
-        fields = ", ".join(f for f in cls.__dataclass_fields__ if f != "name")
-        raise ValueError(f"bad parameters for method {name!r} ({err}); it takes: {fields}") from None
+        takes = ", ".join(sorted(policy_fields(name)))
+        raise ValueError(f"bad parameters for method {name!r} ({err}); it takes: {takes}") from None

@@ -1,0 +1,137 @@
+"""Oracle (simulation only, privileged): chooses the press-and-drag from the cloth mesh.
+
+It is not a baseline a robot could run: it reads the simulator's ground truth, the cloth's
+vertices now and in the flat rest state. It lays the flat cloth where it best fits the
+current one (a rigid 2-D Procrustes fit), so every vertex has a target and an error, and
+among the uncovered vertices it picks the one whose fixed-length drag, moving the cloth
+within `influence_radius_m` of the finger rigidly along the target direction, most reduces
+the summed distance to the targets. That is the expert that generates demonstrations for
+learning, and an upper reference in reports.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from flatten.cli import UsageError
+from flatten.geometry import invert, transform
+from flatten.policies.base import Action, Observation, TrialStop
+from flatten.segmentation import SegmentParams
+
+#: a vertex lower than a neighbour within COVER_RADIUS_M by more than this lies under a layer
+COVER_DROP_M = 0.002
+COVER_RADIUS_M = 0.006
+
+
+@dataclass(frozen=True)
+class DragPlan:
+    """A press point and a drag direction in the robot base frame, and what it should gain (m)."""
+
+    point: np.ndarray  # (3,)
+    direction: np.ndarray  # (3,) unit, horizontal
+    gain: float
+
+
+def flat_targets(vertices: np.ndarray, rest: np.ndarray) -> np.ndarray:
+    """(n, 2): where each vertex would lie if the flat cloth were laid rigidly where it best
+    fits the current one (least squares over all vertices; reflections excluded)."""
+    a = rest[:, :2] - rest[:, :2].mean(0)
+    centre = vertices[:, :2].mean(0)
+    b = vertices[:, :2] - centre
+    u, _, vt = np.linalg.svd(a.T @ b)
+    flip = np.diag([1.0, np.sign(np.linalg.det(u @ vt))])
+    return a @ (u @ flip @ vt) + centre
+
+
+def uncovered(vertices: np.ndarray) -> np.ndarray:
+    """(n,) bool: vertices with no other part of the cloth above them (what a finger touches)."""
+    pairs = cKDTree(vertices[:, :2]).query_pairs(COVER_RADIUS_M, output_type="ndarray")
+    top = np.ones(len(vertices), bool)
+    if len(pairs):
+        i, j = pairs[:, 0], pairs[:, 1]
+        dz = vertices[j, 2] - vertices[i, 2]
+        top[i[dz > COVER_DROP_M]] = False
+        top[j[dz < -COVER_DROP_M]] = False
+    return top
+
+
+def plan_drags(vertices: np.ndarray, rest: np.ndarray, drag_m: float, influence_m: float, min_error_m: float,
+               candidates: int, rng: np.random.Generator) -> list[DragPlan]:
+    """Candidate drags, best first. Each candidate is an uncovered vertex with an error above
+    `min_error_m` (any uncovered vertex when none has), dragged along its own error."""
+    error = flat_targets(vertices, rest) - vertices[:, :2]
+    size = np.linalg.norm(error, axis=1)
+    top = np.flatnonzero(uncovered(vertices))
+    pool = top[size[top] > min_error_m]
+    if len(pool) == 0:
+        pool = top
+    picked = rng.choice(pool, min(candidates, len(pool)), replace=False)
+    tree = cKDTree(vertices[:, :2])
+    plans = []
+    for i in picked:
+        u = error[i] / max(size[i], 1e-9)
+        near = tree.query_ball_point(vertices[i, :2], influence_m)
+        moved = np.linalg.norm(error[near] - drag_m * u, axis=1)
+        gain = float(np.sum(size[near] - moved))
+        plans.append(DragPlan(point=vertices[i].copy(), direction=np.array([u[0], u[1], 0.0]), gain=gain))
+    return sorted(plans, key=lambda p: -p.gain)
+
+
+@dataclass
+class OraclePolicy:
+    segment: SegmentParams = field(default_factory=SegmentParams)  # unused: the oracle needs no image
+    drag_distance_m: float = 0.08  # the protocol's drag (set from protocol.drag_distance_m)
+    influence_radius_m: float = 0.04  # the patch a drag is assumed to move rigidly
+    min_error_m: float = 0.01  # vertices closer than this to their target are not worth a drag
+    candidates: int = 80  # uncovered vertices scored per decision
+    tries: int = 8  # best candidates checked against the arm's reach before giving up
+    name: str = "oracle"
+    needs_simulation: ClassVar[bool] = True
+    _workcell: Any = field(default=None, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        for key in ("drag_distance_m", "influence_radius_m"):
+            if not getattr(self, key) > 0:
+                raise ValueError(f"method.params.{key} must be positive, got {getattr(self, key)}")
+        if self.min_error_m < 0:
+            raise ValueError(f"method.params.min_error_m must be >= 0, got {self.min_error_m}")
+        for key in ("candidates", "tries"):
+            if not isinstance(getattr(self, key), int) or getattr(self, key) < 1:
+                raise ValueError(f"method.params.{key} must be an integer >= 1, got {getattr(self, key)!r}")
+
+    def begin_trial(self, workcell: Any) -> None:
+        truth = workcell.ground_truth()
+        if not truth or "rest_vertices" not in truth:
+            raise UsageError(f"method=oracle reads the simulator's cloth mesh; backend {workcell.name!r} has none "
+                             "(use backend=sapien or backend=pybullet)")
+        self._workcell = workcell
+
+    def end_trial(self) -> None:
+        self._workcell = None
+
+    def act(self, obs: Observation, rng: np.random.Generator) -> Action:
+        if self._workcell is None:
+            raise RuntimeError("OraclePolicy.act before begin_trial(workcell): it needs the simulator")
+        if obs.intrinsics is None or obs.base_T_cam is None:
+            raise ValueError("the oracle needs the frame's intrinsics and camera pose to aim in the image")
+        truth = self._workcell.ground_truth()
+        plans = plan_drags(np.asarray(truth["vertices"], float), np.asarray(truth["rest_vertices"], float),
+                           self.drag_distance_m, self.influence_radius_m, self.min_error_m, self.candidates, rng)
+        arm = self._workcell.arm
+        h, w = obs.rgb.shape[:2]
+        cam_T_base = invert(obs.base_T_cam)
+        for plan in plans[: self.tries]:
+            ends = np.stack([plan.point, plan.point + 0.01 * plan.direction])
+            pixels = obs.intrinsics.project(transform(cam_T_base, ends))
+            (u, v), tip = pixels
+            if not (0 <= u < w and 0 <= v < h):
+                continue  # out of view: the procedure could not map it back
+            if arm.press_refusal(plan.point, plan.direction, self.drag_distance_m):
+                continue
+            return Action(pixel=(u, v), direction=tuple(tip - pixels[0]),
+                          info={"source": "oracle", "expected_gain_m": plan.gain, "target_base": plan.point.tolist()})
+        raise TrialStop("unreachable", f"none of the oracle's best {self.tries} drags is in view and in reach")
