@@ -1,5 +1,6 @@
 """`python -m flatten.bench perception [frames=50] [gabor.KEY=V ...]`
 `python -m flatten.bench sim [backend=sapien] [seconds=2] [trial=true] [HYDRA OVERRIDES ...]`
+`python -m flatten.bench methods [backend=sapien] [methods=oracle,random] [trials=3] [HYDRA OVERRIDES ...]`
 
 Prints one JSON line per figure. Runs on one core (the process is pinned to one CPU, and
 OpenCV and the FFTs are single-threaded) so that the figures compare across machines.
@@ -110,8 +111,12 @@ def main(argv: list[str]):
     pin_to_one_core()
     if positional[:1] == ["sim"]:
         return bench_sim(argv[1:])
+    if positional[:1] == ["methods"]:
+        from flatten.method_bench import bench_methods
+
+        return bench_methods(argv[1:])
     if positional != ["perception"]:
-        raise UsageError("usage: python -m flatten.bench perception|sim [KEY=VALUE ...]")
+        raise UsageError("usage: python -m flatten.bench perception|sim|methods [KEY=VALUE ...]")
     gabor = dataclass_from(GaborParams, take_group(overrides, "gabor"), "gabor")
     frames = overrides.pop("frames", 50)
     if overrides:

@@ -38,8 +38,8 @@ from flatten.metrics import FLAT_THRESHOLD, classify_difficulty
 USAGE = "usage: python -m flatten.report DIR... [out=DIR]"
 REQUIRED = ("method", "operator", "trial", "steps", "success", "stop_reason", "relative_coverage")
 CSV_COLUMNS = ("group", "method", "operator", "trials", "easy", "hard", "easy_steps_mean", "easy_steps_std",
-               "hard_steps_mean", "hard_steps_std", "steps_mean", "steps_std", "success_rate", "final_R_mean",
-               "excluded")
+               "easy_steps_ci95", "hard_steps_mean", "hard_steps_std", "hard_steps_ci95", "steps_mean", "steps_std",
+               "steps_ci95", "success_rate", "final_R_mean", "excluded")
 
 
 @dataclass
@@ -137,6 +137,15 @@ def _std(xs: Sequence[float]) -> float | None:
     return float(np.std(xs, ddof=1)) if len(xs) >= 2 else None
 
 
+def _ci95(xs: Sequence[float]) -> float | None:
+    """Half-width of the 95 % confidence interval of the mean (Student's t); None below two values."""
+    if len(xs) < 2:
+        return None
+    from scipy.stats import t
+
+    return float(t.ppf(0.975, len(xs) - 1) * np.std(xs, ddof=1) / math.sqrt(len(xs)))
+
+
 def summarize(trials: list[Trial]) -> dict[str, Any]:
     kept = [t for t in trials if not t.excluded]
     easy = [t.steps for t in kept if t.difficulty == "easy"]
@@ -144,9 +153,9 @@ def summarize(trials: list[Trial]) -> dict[str, Any]:
     steps = [t.steps for t in kept]
     return {
         "trials": len(kept), "easy": len(easy), "hard": len(hard),
-        "easy_steps_mean": _mean(easy), "easy_steps_std": _std(easy),
-        "hard_steps_mean": _mean(hard), "hard_steps_std": _std(hard),
-        "steps_mean": _mean(steps), "steps_std": _std(steps),
+        "easy_steps_mean": _mean(easy), "easy_steps_std": _std(easy), "easy_steps_ci95": _ci95(easy),
+        "hard_steps_mean": _mean(hard), "hard_steps_std": _std(hard), "hard_steps_ci95": _ci95(hard),
+        "steps_mean": _mean(steps), "steps_std": _std(steps), "steps_ci95": _ci95(steps),
         "success_rate": _mean([float(t.success) for t in kept]),
         "final_R_mean": _mean([t.final_R for t in kept]),
         "excluded": len(trials) - len(kept),
@@ -207,7 +216,9 @@ def to_markdown(rows: list[dict[str, Any]], trials: list[Trial], bad: list[tuple
                      f"easy when R0 > {cut:.4f}.")
     else:
         lines.append("Easy / hard: all trials fall into one cluster (easy).")
-    lines.append("Steps: press-and-drags until R > 0.99 or the protocol's maximum; sd: sample standard deviation.")
+    lines.append("Steps: press-and-drags until R > 0.99 or the protocol's maximum (a trial that never got flat "
+                 "counts its maximum); mean ± half-width of the 95 % confidence interval of the mean (Student's t); "
+                 "sd: sample standard deviation.")
     header = ("| {key} | trials | easy | hard | steps (easy) | steps (hard) | steps | steps sd | success | final R |\n"
               "|{sep}---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for group, title, keys in (("method", "By method", ("method",)), ("operator", "By operator", ("operator",)),
@@ -218,11 +229,12 @@ def to_markdown(rows: list[dict[str, Any]], trials: list[Trial], bad: list[tuple
             if r["group"] != group:
                 continue
             name = " | ".join(str(r[k]) for k in keys)
-            easy_steps = _md(r["easy_steps_mean"]) + (f" ± {_md(r['easy_steps_std'])}" if r["easy_steps_std"] is not None else "")
-            hard_steps = _md(r["hard_steps_mean"]) + (f" ± {_md(r['hard_steps_std'])}" if r["hard_steps_std"] is not None else "")
+            easy_steps, hard_steps, all_steps = (
+                _md(r[f"{k}_mean"]) + (f" ± {_md(r[f'{k}_ci95'])}" if r[f"{k}_ci95"] is not None else "")
+                for k in ("easy_steps", "hard_steps", "steps"))
             success = f"{100 * r['success_rate']:.0f} %" if r["success_rate"] is not None else "–"
             lines.append(f"| {name} | {r['trials']} | {r['easy']} | {r['hard']} | {easy_steps} | {hard_steps} | "
-                         f"{_md(r['steps_mean'])} | {_md(r['steps_std'])} | {success} | {_md(r['final_R_mean'], 3)} |")
+                         f"{all_steps} | {_md(r['steps_std'])} | {success} | {_md(r['final_R_mean'], 3)} |")
     lines += ["", "![steps](steps_histogram.png)", "", "![coverage](coverage_per_step.png)", ""]
     return "\n".join(lines)
 

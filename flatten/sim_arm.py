@@ -68,9 +68,11 @@ class ArmConfig:
         stiffness=np.array([2000.0, 2000.0, 2000.0, 100.0, 100.0, 100.0]),
         damping_ratio=1.0, nullspace_stiffness=5.0, max_force=60.0, max_moment=10.0))
     # observe pose: camera optical centre this high above the table, above this point,
-    # looking straight down with the image's up direction along +x (away from the robot)
+    # looking straight down with the image's up direction along +x (away from the robot).
+    # 0.6 m sees 0.69 m of table (60 deg): drags slide the cloth, and at 0.45 m (0.52 m of
+    # table for a 0.35 m cloth) a slid cloth left the view, which counted as lost coverage.
     observe_xy: tuple[float, float] = (0.5, 0.0)
-    observe_height: float = 0.45
+    observe_height: float = 0.6
     observe_image_up: tuple[float, float, float] = (1.0, 0.0, 0.0)
     # point-to-point motions
     move_speed: float = 0.25  # m/s, mean speed along the path

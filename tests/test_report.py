@@ -57,6 +57,8 @@ def test_the_table_matches_the_hand_computed_numbers(sweep):
     assert a["easy_steps_mean"] == pytest.approx(2.5) and a["easy_steps_std"] == pytest.approx(0.70710678)
     assert a["hard_steps_mean"] == pytest.approx(5.5) and a["hard_steps_std"] == pytest.approx(0.70710678)
     assert a["steps_mean"] == pytest.approx(4.0) and a["steps_std"] == pytest.approx((10 / 3) ** 0.5)
+    # 95 % interval of the mean: t(0.975, n - 1) sd / sqrt(n); t(0.975, 3) = 3.1824
+    assert a["steps_ci95"] == pytest.approx(3.182446 * (10 / 3) ** 0.5 / 2, rel=1e-5)
     assert a["success_rate"] == pytest.approx(0.75)
     assert a["final_R_mean"] == pytest.approx((0.995 + 0.992 + 0.991 + 0.90) / 4)
     b = row(rows, "method", "random", "all")
@@ -84,7 +86,7 @@ def test_report_files_csv_markdown_and_plots(sweep):
     assert (a["easy"], a["hard"], a["easy_steps_mean"], a["hard_steps_mean"], a["success_rate"]) == ("2", "2", "2.5", "5.5", "0.75")
     assert next(r for r in table if r["method"] == "random" and r["group"] == "method")["hard_steps_std"] == ""
     md = (sweep / "report.md").read_text()
-    assert "| proposed | 4 | 2 | 2 | 2.50 ± 0.71 | 5.50 ± 0.71 | 4.00 | 1.83 | 75 % | 0.970 |" in md
+    assert "| proposed | 4 | 2 | 2 | 2.50 ± 6.35 | 5.50 ± 6.35 | 4.00 ± 2.91 | 1.83 | 75 % | 0.970 |" in md
     assert "1 excluded" in md and "easy when R0 > 0.7500" in md
     for name in ("steps_histogram.png", "coverage_per_step.png"):
         image = cv2.imread(str(sweep / name))

@@ -185,8 +185,9 @@ def test_segmentation_matches_the_exact_mask(cell):
     iou = (mask & exact).sum() / (mask | exact).sum()
     print(f"flat cloth: segmentation IoU {iou:.4f}, coverage {coverage(mask):.3f}")
     assert iou > 0.98
-    # the cloth is 0.35 m square, the view 2 * 0.45 tan(30 deg) = 0.52 m wide
-    assert abs(exact.mean() - (0.35 / (2 * 0.45 * np.tan(np.pi / 6))) ** 2) < 0.02
+    # the cloth is 0.35 m square, the view 2 h tan(30 deg) wide (h: the observe height)
+    view = 2 * cell.arm.config.observe_height * np.tan(np.pi / 6)
+    assert abs(exact.mean() - (0.35 / view) ** 2) < 0.02
 
 
 def test_pybullet_config_errors_name_the_key():

@@ -20,7 +20,7 @@ scene:                       # backends/sapien/scene.py SceneConfig
   fovy_deg: 60.0
   shadows: true
 arm:                         # flatten/sim_arm.py ArmConfig
-  observe_height: 0.45
+  observe_height: 0.6       # m: a 0.69 m wide view, so a cloth that slid stays in it
   move_speed: 0.25
 press:                       # flatten/sim_arm.py PressDragConfig
   press_force: 4.0

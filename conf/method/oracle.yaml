@@ -5,4 +5,5 @@ params:
   influence_radius_m: 0.04
   min_error_m: 0.01
   candidates: 80
-  tries: 8
+  tries: 20
+  recentre: 0.5

@@ -1,5 +1,16 @@
+# @package _global_
 # The paper's protocol: at most 20 press-and-drag steps, stop when R = F / C > 0.99.
-name: paper
-max_steps: 20
-drag_distance_m: 0.08
-flat_threshold: 0.99
+protocol:
+  name: paper
+  max_steps: 20
+  drag_distance_m: 0.08
+  flat_threshold: 0.99
+
+# With -m, the paper's study: every operator x 5 trials x every automatic method
+# (names on the command line replace these, e.g. -m method=human operator=alex on a real cell).
+hydra:
+  sweeper:
+    params:
+      operator: gentle,moderate,heavy
+      trial: range(5)
+      method: random,heuristic,proposed,oracle

@@ -18,7 +18,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from flatten.cli import UsageError
-from flatten.geometry import invert, transform
+from flatten.geometry import depth_at, invert, pixel_to_base, transform
 from flatten.policies.base import Action, Observation, TrialStop
 from flatten.segmentation import SegmentParams
 
@@ -36,15 +36,17 @@ class DragPlan:
     gain: float
 
 
-def flat_targets(vertices: np.ndarray, rest: np.ndarray) -> np.ndarray:
-    """(n, 2): where each vertex would lie if the flat cloth were laid rigidly where it best
-    fits the current one (least squares over all vertices; reflections excluded)."""
-    a = rest[:, :2] - rest[:, :2].mean(0)
-    centre = vertices[:, :2].mean(0)
-    b = vertices[:, :2] - centre
-    u, _, vt = np.linalg.svd(a.T @ b)
+def flat_targets(vertices: np.ndarray, rest: np.ndarray, recentre: float) -> np.ndarray:
+    """(n, 2): where each vertex would lie if the flat cloth were laid, turned as it best
+    fits the current one (least squares over all vertices; reflections excluded), at the
+    current centroid moved `recentre` of the way back to where the flat cloth lay (a cloth
+    that slid away drifts out of the camera's view and the arm's reach)."""
+    home = rest[:, :2].mean(0)
+    a = rest[:, :2] - home
+    centroid = vertices[:, :2].mean(0)
+    u, _, vt = np.linalg.svd(a.T @ (vertices[:, :2] - centroid))
     flip = np.diag([1.0, np.sign(np.linalg.det(u @ vt))])
-    return a @ (u @ flip @ vt) + centre
+    return a @ (u @ flip @ vt) + centroid + recentre * (home - centroid)
 
 
 def uncovered(vertices: np.ndarray) -> np.ndarray:
@@ -60,10 +62,10 @@ def uncovered(vertices: np.ndarray) -> np.ndarray:
 
 
 def plan_drags(vertices: np.ndarray, rest: np.ndarray, drag_m: float, influence_m: float, min_error_m: float,
-               candidates: int, rng: np.random.Generator) -> list[DragPlan]:
+               candidates: int, recentre: float, rng: np.random.Generator) -> list[DragPlan]:
     """Candidate drags, best first. Each candidate is an uncovered vertex with an error above
     `min_error_m` (any uncovered vertex when none has), dragged along its own error."""
-    error = flat_targets(vertices, rest) - vertices[:, :2]
+    error = flat_targets(vertices, rest, recentre) - vertices[:, :2]
     size = np.linalg.norm(error, axis=1)
     top = np.flatnonzero(uncovered(vertices))
     pool = top[size[top] > min_error_m]
@@ -88,7 +90,8 @@ class OraclePolicy:
     influence_radius_m: float = 0.04  # the patch a drag is assumed to move rigidly
     min_error_m: float = 0.01  # vertices closer than this to their target are not worth a drag
     candidates: int = 80  # uncovered vertices scored per decision
-    tries: int = 8  # best candidates checked against the arm's reach before giving up
+    recentre: float = 0.5  # 0: flatten wherever the cloth lies; 1: also bring it back home
+    tries: int = 20  # best candidates checked against the arm's reach before giving up
     name: str = "oracle"
     needs_simulation: ClassVar[bool] = True
     _workcell: Any = field(default=None, init=False, repr=False)
@@ -97,6 +100,8 @@ class OraclePolicy:
         for key in ("drag_distance_m", "influence_radius_m"):
             if not getattr(self, key) > 0:
                 raise ValueError(f"method.params.{key} must be positive, got {getattr(self, key)}")
+        if not 0 <= self.recentre <= 1:
+            raise ValueError(f"method.params.recentre must be in [0, 1], got {self.recentre}")
         if self.min_error_m < 0:
             raise ValueError(f"method.params.min_error_m must be >= 0, got {self.min_error_m}")
         for key in ("candidates", "tries"):
@@ -120,7 +125,8 @@ class OraclePolicy:
             raise ValueError("the oracle needs the frame's intrinsics and camera pose to aim in the image")
         truth = self._workcell.ground_truth()
         plans = plan_drags(np.asarray(truth["vertices"], float), np.asarray(truth["rest_vertices"], float),
-                           self.drag_distance_m, self.influence_radius_m, self.min_error_m, self.candidates, rng)
+                           self.drag_distance_m, self.influence_radius_m, self.min_error_m, self.candidates,
+                           self.recentre, rng)
         arm = self._workcell.arm
         h, w = obs.rgb.shape[:2]
         cam_T_base = invert(obs.base_T_cam)
@@ -130,7 +136,10 @@ class OraclePolicy:
             (u, v), tip = pixels
             if not (0 <= u < w and 0 <= v < h):
                 continue  # out of view: the procedure could not map it back
-            if arm.press_refusal(plan.point, plan.direction, self.drag_distance_m):
+            # the press the procedure will make of this pixel (it maps it back through the depth)
+            start = pixel_to_base((u, v), obs.intrinsics, obs.base_T_cam, self._workcell.table_z,
+                                  depth_at(obs.depth, (u, v)))
+            if arm.press_refusal(start, plan.direction, self.drag_distance_m):
                 continue
             return Action(pixel=(u, v), direction=tuple(tip - pixels[0]),
                           info={"source": "oracle", "expected_gain_m": plan.gain, "target_base": plan.point.tolist()})

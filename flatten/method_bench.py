@@ -1,0 +1,59 @@
+"""`python -m flatten.bench methods [backend=sapien] [methods=oracle,random] [trials=3] [HYDRA OVERRIDES ...]`
+
+Runs the same trials (operator x trial numbers 0..trials-1, `protocol=quick` unless told
+otherwise) with each method, one workcell per trial, and prints one JSON line per method:
+mean steps, success rate, mean final R and mean gain in R per step. A figure to compare
+methods by, not a pass/fail test of one trial.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Iterator
+
+import numpy as np
+
+from flatten.cli import UsageError
+
+
+def trial_figures(record: dict[str, Any]) -> dict[str, float]:
+    rc = record["relative_coverage"]
+    return {"initial_R": rc[0], "steps": record["steps"], "success": float(record["success"]), "final_R": rc[-1],
+            "gain_per_step": (rc[-1] - rc[0]) / max(1, record["steps"])}
+
+
+def bench_methods(argv: list[str]) -> Iterator[dict[str, Any]]:
+    from hydra import compose, initialize_config_dir
+
+    from backends.registry import make_workcell
+    from flatten.config import CONF_DIR, TrialSpec, check_choice
+    from flatten.policies import make_policy
+    from flatten.procedure import run_trial
+
+    own = ("methods", "trials")
+    options = dict(arg.split("=", 1) for arg in argv if arg.split("=", 1)[0] in own)
+    hydra_args = [arg for arg in argv if arg.split("=", 1)[0] not in own]
+    methods = options.get("methods", "oracle,random").split(",")
+    for m in methods:
+        check_choice("method", m)
+    try:
+        trials = int(options.get("trials", 3))
+    except ValueError:
+        raise UsageError(f"trials must be an integer, got {options['trials']!r}") from None
+    if trials < 1:
+        raise UsageError(f"trials must be >= 1, got {trials}")
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        specs = {m: [TrialSpec.from_config(compose("config", overrides=["protocol=quick", *hydra_args,
+                                                                        f"method={m}", f"trial={t}"]))
+                     for t in range(trials)] for m in methods}
+    for m, method_specs in specs.items():
+        figures = []
+        for spec in method_specs:
+            policy = make_policy(spec.method, **spec.policy_params())
+            with make_workcell(spec.backend, spec.backend_config, spec.operator) as cell:
+                result = run_trial(cell, policy, spec.protocol, spec.segment, np.random.default_rng(spec.seed))
+            figures.append(trial_figures(result.as_dict()))
+        spec = method_specs[0]
+        yield {"bench": "methods", "backend": spec.backend, "method": m, "operator": spec.operator.name,
+               "protocol_max_steps": spec.protocol.max_steps, "trials": len(figures)} | {
+            key: round(float(np.mean([f[key] for f in figures])), 4) for key in figures[0]
+        } | {"per_trial_final_R": [round(f["final_R"], 4) for f in figures]}
