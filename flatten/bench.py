@@ -1,6 +1,6 @@
 """`python -m flatten.bench perception [frames=50] [gabor.KEY=V ...]`
 `python -m flatten.bench sim [backend=sapien] [seconds=2] [trial=true] [HYDRA OVERRIDES ...]`
-`python -m flatten.bench methods [backend=sapien] [methods=oracle,random] [trials=3] [HYDRA OVERRIDES ...]`
+`python -m flatten.bench methods [backend=sapien] [methods=oracle,random] [trials=3] [first_trial=0] [HYDRA OVERRIDES ...]`
 
 Prints one JSON line per figure. Runs on one core (the process is pinned to one CPU, and
 OpenCV and the FFTs are single-threaded) so that the figures compare across machines.

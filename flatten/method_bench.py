@@ -1,6 +1,6 @@
-"""`python -m flatten.bench methods [backend=sapien] [methods=oracle,random] [trials=3] [HYDRA OVERRIDES ...]`
+"""`python -m flatten.bench methods [backend=sapien] [methods=oracle,random] [trials=3] [first_trial=0] [HYDRA OVERRIDES ...]`
 
-Runs the same trials (operator x trial numbers 0..trials-1, `protocol=quick` unless told
+Runs the same trials (operator x trial numbers first_trial.. first_trial+trials-1, `protocol=quick` unless told
 otherwise) with each method, one workcell per trial, and prints one JSON line per method:
 mean steps, success rate, mean final R and mean gain in R per step. A figure to compare
 methods by, not a pass/fail test of one trial.
@@ -21,6 +21,16 @@ def trial_figures(record: dict[str, Any]) -> dict[str, float]:
             "gain_per_step": (rc[-1] - rc[0]) / max(1, record["steps"])}
 
 
+def _count(options: dict[str, str], key: str, default: int, least: int) -> int:
+    try:
+        value = int(options.get(key, default))
+    except ValueError:
+        raise UsageError(f"{key} must be an integer, got {options[key]!r}") from None
+    if value < least:
+        raise UsageError(f"{key} must be >= {least}, got {value}")
+    return value
+
+
 def bench_methods(argv: list[str]) -> Iterator[dict[str, Any]]:
     from hydra import compose, initialize_config_dir
 
@@ -29,22 +39,17 @@ def bench_methods(argv: list[str]) -> Iterator[dict[str, Any]]:
     from flatten.policies import make_policy
     from flatten.procedure import run_trial
 
-    own = ("methods", "trials")
+    own = ("methods", "trials", "first_trial")
     options = dict(arg.split("=", 1) for arg in argv if arg.split("=", 1)[0] in own)
     hydra_args = [arg for arg in argv if arg.split("=", 1)[0] not in own]
     methods = options.get("methods", "oracle,random").split(",")
     for m in methods:
         check_choice("method", m)
-    try:
-        trials = int(options.get("trials", 3))
-    except ValueError:
-        raise UsageError(f"trials must be an integer, got {options['trials']!r}") from None
-    if trials < 1:
-        raise UsageError(f"trials must be >= 1, got {trials}")
+    trials, first = _count(options, "trials", 3, 1), _count(options, "first_trial", 0, 0)
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         specs = {m: [TrialSpec.from_config(compose("config", overrides=["protocol=quick", *hydra_args,
                                                                         f"method={m}", f"trial={t}"]))
-                     for t in range(trials)] for m in methods}
+                     for t in range(first, first + trials)] for m in methods}
     for m, method_specs in specs.items():
         figures = []
         for spec in method_specs:
@@ -54,6 +59,6 @@ def bench_methods(argv: list[str]) -> Iterator[dict[str, Any]]:
             figures.append(trial_figures(result.as_dict()))
         spec = method_specs[0]
         yield {"bench": "methods", "backend": spec.backend, "method": m, "operator": spec.operator.name,
-               "protocol_max_steps": spec.protocol.max_steps, "trials": len(figures)} | {
+               "protocol_max_steps": spec.protocol.max_steps, "trials": len(figures), "first_trial": first} | {
             key: round(float(np.mean([f[key] for f in figures])), 4) for key in figures[0]
         } | {"per_trial_final_R": [round(f["final_R"], 4) for f in figures]}

@@ -3,9 +3,9 @@
 It is not a baseline a robot could run: it reads the simulator's ground truth, the cloth's
 vertices now and in the flat rest state. It lays the flat cloth where it best fits the
 current one (a rigid 2-D Procrustes fit), so every vertex has a target and an error, and
-among the uncovered vertices it picks the one whose fixed-length drag, moving the cloth
-within `influence_radius_m` of the finger rigidly along the target direction, most reduces
-the summed distance to the targets. That is the expert that generates demonstrations for
+among the uncovered vertices it picks the one whose fixed-length drag, moving the top layer
+within `influence_radius_m` of the finger rigidly along that vertex's error (the layers
+under it stay), most reduces the summed distance to the targets. That is the expert that generates demonstrations for
 learning, and an upper reference in reports.
 """
 
@@ -72,11 +72,12 @@ def plan_drags(vertices: np.ndarray, rest: np.ndarray, drag_m: float, influence_
     if len(pool) == 0:
         pool = top
     picked = rng.choice(pool, min(candidates, len(pool)), replace=False)
-    tree = cKDTree(vertices[:, :2])
+    # the finger drags the layer it touches; what lies under it is held on the table
+    tree = cKDTree(vertices[top, :2])
     plans = []
     for i in picked:
         u = error[i] / max(size[i], 1e-9)
-        near = tree.query_ball_point(vertices[i, :2], influence_m)
+        near = top[tree.query_ball_point(vertices[i, :2], influence_m)]
         moved = np.linalg.norm(error[near] - drag_m * u, axis=1)
         gain = float(np.sum(size[near] - moved))
         plans.append(DragPlan(point=vertices[i].copy(), direction=np.array([u[0], u[1], 0.0]), gain=gain))
