@@ -458,11 +458,16 @@ def _collide(x: wp.array(dtype=wp.vec3), w: wp.array(dtype=float),
     p = _tether(p, x, tether_to[i], tether_len[i])
     p = _tether(p, x, pin_tether_to[i], pin_tether_len[i])
     if ball_on[0] != 0:
-        d = p - ball_c[k]
+        c = ball_c[k]
+        d = p - c
+        if p[2] > c[2]:
+            # above the ball's centre the finger is its rod: cloth is pushed aside, never onto
+            # the top of the ball (from there a lifting finger carried a deep pile away with it)
+            d = wp.vec3(d[0], d[1], 0.0)
         dist = wp.length(d)
         s = ball_r[0] + r_c
         if dist < s:
-            n = wp.vec3(0.0, 0.0, 1.0)
+            n = wp.vec3(1.0, 0.0, 0.0)
             if dist > 1.0e-9:
                 n = d / dist
             p = p + n * (s - dist)
