@@ -61,26 +61,44 @@ def uncovered(vertices: np.ndarray) -> np.ndarray:
     return top
 
 
+@dataclass(frozen=True)
+class ClothErrors:
+    """The cloth now against its flat targets: what a drag is scored on."""
+
+    vertices: np.ndarray  # (n, 3)
+    error: np.ndarray  # (n, 2) target - position
+    top: np.ndarray  # indices of the uncovered vertices
+    top_tree: cKDTree  # over the uncovered vertices' (x, y)
+
+    @classmethod
+    def of(cls, vertices: np.ndarray, rest: np.ndarray, recentre: float) -> "ClothErrors":
+        top = np.flatnonzero(uncovered(vertices))
+        return cls(vertices=vertices, error=flat_targets(vertices, rest, recentre) - vertices[:, :2], top=top,
+                   top_tree=cKDTree(vertices[top, :2]))
+
+    def drag_gain(self, point_xy: np.ndarray, direction_xy: np.ndarray, drag_m: float, influence_m: float) -> float:
+        """How much closer to their targets (summed, m) the top layer within `influence_m` of
+        `point_xy` gets when dragged rigidly `drag_m` along the unit `direction_xy` (the
+        finger drags the layer it touches; what lies under it is held on the table)."""
+        near = self.top[self.top_tree.query_ball_point(point_xy, influence_m)]
+        e = self.error[near]
+        return float(np.sum(np.linalg.norm(e, axis=1) - np.linalg.norm(e - drag_m * np.asarray(direction_xy), axis=1)))
+
+
 def plan_drags(vertices: np.ndarray, rest: np.ndarray, drag_m: float, influence_m: float, min_error_m: float,
                candidates: int, recentre: float, rng: np.random.Generator) -> list[DragPlan]:
     """Candidate drags, best first. Each candidate is an uncovered vertex with an error above
     `min_error_m` (any uncovered vertex when none has), dragged along its own error."""
-    error = flat_targets(vertices, rest, recentre) - vertices[:, :2]
-    size = np.linalg.norm(error, axis=1)
-    top = np.flatnonzero(uncovered(vertices))
-    pool = top[size[top] > min_error_m]
+    cloth = ClothErrors.of(vertices, rest, recentre)
+    size = np.linalg.norm(cloth.error, axis=1)
+    pool = cloth.top[size[cloth.top] > min_error_m]
     if len(pool) == 0:
-        pool = top
-    picked = rng.choice(pool, min(candidates, len(pool)), replace=False)
-    # the finger drags the layer it touches; what lies under it is held on the table
-    tree = cKDTree(vertices[top, :2])
+        pool = cloth.top
     plans = []
-    for i in picked:
-        u = error[i] / max(size[i], 1e-9)
-        near = top[tree.query_ball_point(vertices[i, :2], influence_m)]
-        moved = np.linalg.norm(error[near] - drag_m * u, axis=1)
-        gain = float(np.sum(size[near] - moved))
-        plans.append(DragPlan(point=vertices[i].copy(), direction=np.array([u[0], u[1], 0.0]), gain=gain))
+    for i in rng.choice(pool, min(candidates, len(pool)), replace=False):
+        u = cloth.error[i] / max(size[i], 1e-9)
+        plans.append(DragPlan(point=vertices[i].copy(), direction=np.array([u[0], u[1], 0.0]),
+                              gain=cloth.drag_gain(vertices[i, :2], u, drag_m, influence_m)))
     return sorted(plans, key=lambda p: -p.gain)
 
 
