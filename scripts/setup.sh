@@ -17,8 +17,9 @@ need_root() {
 
 # --- system packages -------------------------------------------------------------
 # libgl1/libglib2.0-0: OpenCV; libvulkan1 + Mesa lavapipe (>= 24.3): SAPIEN's CPU renderer;
-# libusb-1.0-0: pyrealsense2.
-APT_PKGS=(libgl1 libglib2.0-0 libusb-1.0-0)
+# libusb-1.0-0: pyrealsense2; chromium + fonts-dejavu-core: the tests of method=human's page
+# (Playwright drives Debian's browser).
+APT_PKGS=(libgl1 libglib2.0-0 libusb-1.0-0 chromium fonts-dejavu-core)
 missing=()
 for p in "${APT_PKGS[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
 

@@ -7,16 +7,18 @@ from typing import Any
 
 from flatten.policies.base import Action, Observation, Policy, TrialStop
 from flatten.policies.heuristic import HeuristicPolicy
+from flatten.policies.human import HumanPolicy
 from flatten.policies.oracle import OraclePolicy
 from flatten.policies.proposed import ProposedPolicy
 from flatten.policies.random_point import RandomPolicy
+from flatten.policies.replay import ReplayPolicy
 
 __all__ = ["Action", "Observation", "Policy", "TrialStop", "make_policy", "policy_class", "policy_fields", "policy_names"]
 
 
 def _registry() -> dict[str, type]:
     return {"proposed": ProposedPolicy, "random": RandomPolicy, "heuristic": HeuristicPolicy,
-            "oracle": OraclePolicy}
+            "oracle": OraclePolicy, "human": HumanPolicy, "replay": ReplayPolicy}
 
 
 def policy_names() -> list[str]:
