@@ -73,7 +73,10 @@ def run_job(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
     spec = TrialSpec.from_config(cfg)
     record_cfg = RecordConfig.from_config(OmegaConf.to_container(cfg.get("record"), resolve=True)
                                           if cfg.get("record") is not None else None)
-    policy = make_policy(spec.method, **spec.policy_params())
+    try:
+        policy = make_policy(spec.method, **spec.policy_params())
+    except ValueError as err:  # (a sweep's jobs are not prevalidated one by one)
+        raise UsageError(str(err)) from None
     strip = StepStrip()
     resolved = OmegaConf.to_container(cfg, resolve=True)
     identity = {
