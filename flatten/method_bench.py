@@ -8,7 +8,8 @@ methods by, not a pass/fail test of one trial.
 
 from __future__ import annotations
 
-from typing import Any, Iterator
+from collections.abc import Iterator
+from typing import Any
 
 import numpy as np
 

@@ -34,9 +34,12 @@ from flatten.control import (
     IKError,
     ImpedanceGains,
 )
+from flatten.geometry import rot_z
 from flatten.operators import plan_crumple
 
 StepHook = Callable[[float, np.ndarray, np.ndarray], None]
+# Turns of the tool about the vertical a press may use, smallest first (the finger is round).
+PRESS_YAWS = (0.0, np.pi / 2, -np.pi / 2, np.pi)
 
 
 def min_jerk(tau: float) -> tuple[float, float, float]:
@@ -299,11 +302,26 @@ class ImpedanceArm(hal.Arm):
                                                   q_rest=robot_model.Q_READY)
         return self._q_observe.copy()
 
-    def tool_down_pose(self, ball_centre) -> np.ndarray:
-        """base_T_tool with the ball centre at `ball_centre`, the observe orientation."""
+    def tool_down_pose(self, ball_centre, yaw: float = 0.0) -> np.ndarray:
+        """base_T_tool with the ball centre at `ball_centre`, the observe orientation turned
+        by `yaw` about the vertical."""
         T = self.observe_pose().copy()
+        T[:3, :3] = rot_z(yaw) @ T[:3, :3]
         T[:3, 3] = ball_centre
         return T
+
+    def press_yaw(self, start, end) -> float | None:
+        """A turn of the tool about the vertical (PRESS_YAWS, smallest first) that reaches
+        both ends of a drag, or None. The finger is round, so any turn presses alike, and
+        the observe orientation alone ran into the wrist's joint limits on the table's sides
+        (the drag's end (0.397, 0.284) m was refused)."""
+        for yaw in PRESS_YAWS:
+            if all(self.reachable(self.tool_down_pose(self._ball_on_table(p), yaw)) for p in (start, end)):
+                return yaw
+        return None
+
+    def _ball_on_table(self, point) -> np.ndarray:
+        return np.array([point[0], point[1], self.table_top_z + robot_model.BALL_RADIUS])
 
     # --- motions --------------------------------------------------------------------------
     def _follow(self, T0: np.ndarray, T1: np.ndarray, duration: float,
@@ -397,10 +415,13 @@ class ImpedanceArm(hal.Arm):
         for name, point in (("start", start), ("end", end)):
             if not (x0 <= point[0] <= x1 and y0 <= point[1] <= y1):
                 return f"the drag's {name} ({point[0]:.3f}, {point[1]:.3f}) m lies off the table"
-            ball = np.array([point[0], point[1], self.table_top_z + robot_model.BALL_RADIUS])
-            if not self.reachable(self.tool_down_pose(ball)):
+        if self.press_yaw(start, end) is not None:
+            return None
+        for name, point in (("start", start), ("end", end)):
+            if not any(self.reachable(self.tool_down_pose(self._ball_on_table(point), yaw)) for yaw in PRESS_YAWS):
                 return f"the drag's {name} ({point[0]:.3f}, {point[1]:.3f}) m is out of the arm's reach"
-        return None
+        return (f"the drag from ({start[0]:.3f}, {start[1]:.3f}) to ({end[0]:.3f}, {end[1]:.3f}) m is out of the "
+                "arm's reach with the finger in any one orientation")
 
     def home(self) -> float:
         """Go to the observe pose (the home of this workcell)."""
@@ -421,6 +442,11 @@ class ImpedanceArm(hal.Arm):
             raise ValueError("press_drag needs a direction with a horizontal component")
         direction /= np.linalg.norm(direction)
         r = robot_model.BALL_RADIUS
+        yaw = self.press_yaw(start, start + distance * direction) or 0.0
+
+        def down(ball: np.ndarray) -> np.ndarray:
+            return self.tool_down_pose(ball, yaw)
+
         t_begin = self.time
         trace: dict[str, list] = {"t": [], "ball": [], "force_z": [], "phase": []}
         self._trace = trace
@@ -428,7 +454,7 @@ class ImpedanceArm(hal.Arm):
             # 0. above the point
             self._phase = 0
             above = start + np.array([0, 0, r + pc.approach_height])
-            self.move_to(self.tool_down_pose(above))
+            self.move_to(down(above))
 
             # 1. descend, soft along z and with a bounded z force, until the ball touches
             self._phase = 1
@@ -439,17 +465,17 @@ class ImpedanceArm(hal.Arm):
             touching = lambda: self.normal_force() > pc.contact_force
             gap = start + np.array([0, 0, r + pc.touch_gap])
             bottom = start + np.array([0, 0, r - pc.max_overtravel])
-            contact = self._follow(self.target.copy(), self.tool_down_pose(gap),
+            contact = self._follow(self.target.copy(), down(gap),
                                    (pc.approach_height - pc.touch_gap) / pc.descend_speed,
                                    stop=touching)
             if not contact:
-                contact = self._follow(self.target.copy(), self.tool_down_pose(bottom),
+                contact = self._follow(self.target.copy(), down(bottom),
                                        (pc.touch_gap + pc.max_overtravel) / pc.touch_speed,
                                        stop=touching, profile="linear")
             ball0 = self.tool_pose()[:3, 3]
             if contact:
                 # press: command the penetration that gives press_force with the z spring
-                press = self.tool_down_pose(ball0 - [0, 0, pc.press_force / pc.z_stiffness])
+                press = down(ball0 - [0, 0, pc.press_force / pc.z_stiffness])
                 self._follow(self.target.copy(), press, pc.press_ramp, feedforward="none")
                 self.hold(0.1)
                 ball0 = self.tool_pose()[:3, 3]
@@ -465,11 +491,11 @@ class ImpedanceArm(hal.Arm):
 
             # 3. lift: first zero the z error, then restore the stiffness, then go up
             self._phase = 3
-            self._follow(self.target.copy(), self.tool_down_pose(ball1), 0.1,
+            self._follow(self.target.copy(), down(ball1), 0.1,
                          feedforward="none")
             self.controller.gains = self.base_gains
             up = ball1 + np.array([0, 0, pc.approach_height])
-            self._follow(self.target.copy(), self.tool_down_pose(up),
+            self._follow(self.target.copy(), down(up),
                          pc.approach_height / pc.lift_speed)
             # 4. return
             if pc.return_to_observe:

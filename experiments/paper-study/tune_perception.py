@@ -27,13 +27,13 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
-from flatten.cli import UsageError, fail  # noqa: E402
-from flatten.gabor import GaborParams  # noqa: E402
-from flatten.geometry import direction_to_base, pixel_to_base  # noqa: E402
-from flatten.hal import Intrinsics  # noqa: E402
-from flatten.perception import NoClothError  # noqa: E402
-from flatten.policies import Observation, make_policy  # noqa: E402
-from flatten.policies.oracle import ClothErrors, plan_drags  # noqa: E402
+from flatten.cli import UsageError, fail
+from flatten.gabor import GaborParams
+from flatten.geometry import direction_to_base, pixel_to_base
+from flatten.hal import Intrinsics
+from flatten.perception import NoClothError
+from flatten.policies import Observation, make_policy
+from flatten.policies.oracle import ClothErrors, plan_drags
 
 OPERATORS = ("gentle", "moderate", "heavy")
 GRID = {
@@ -144,8 +144,7 @@ def main(argv: list[str]) -> None:
                "random_mean_gain_m": float(np.mean(reference["random"]))}
     with open(out / f"tuning_{backend}.jsonl", "w") as f:
         f.write(json.dumps({"summary": summary}) + "\n")
-        for r in rows:
-            f.write(json.dumps(r) + "\n")
+        f.writelines(json.dumps(r) + "\n" for r in rows)
     print(json.dumps(summary))
     for r in rows[:8]:
         print(json.dumps({k: r[k] for k in ("gabor", "mean_gain_m", "positive_share")}))

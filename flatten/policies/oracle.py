@@ -71,7 +71,7 @@ class ClothErrors:
     top_tree: cKDTree  # over the uncovered vertices' (x, y)
 
     @classmethod
-    def of(cls, vertices: np.ndarray, rest: np.ndarray, recentre: float) -> "ClothErrors":
+    def of(cls, vertices: np.ndarray, rest: np.ndarray, recentre: float) -> ClothErrors:
         top = np.flatnonzero(uncovered(vertices))
         return cls(vertices=vertices, error=flat_targets(vertices, rest, recentre) - vertices[:, :2], top=top,
                    top_tree=cKDTree(vertices[top, :2]))
