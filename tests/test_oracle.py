@@ -109,7 +109,7 @@ def test_oracle_flattens_faster_than_random(backend):
     rows = {r["method"]: r for r in map(json.loads, done.stdout.strip().splitlines())}
     for r in rows.values():
         print(json.dumps(r))
-    # the same wrinkled cloths (gentle: one fold each) for both; the oracle unfolds them in
-    # 2-3 drags (in the SAPIEN study: 2 and 2 steps for trials 1 and 2), random rarely does
+    # the same wrinkled cloths (gentle: one fold each) for both; the oracle unfolds a fold in
+    # a few drags, random drags rarely do
     assert rows["oracle"]["gain_per_step"] > rows["random"]["gain_per_step"]
     assert rows["oracle"]["final_R"] > rows["random"]["final_R"] + 0.05
