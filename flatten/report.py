@@ -3,8 +3,9 @@
 Reads every `results.json` under the DIRs and writes, into `out` (default: the first DIR):
 
 - `report.md` and `report.csv`: per method (then per operator, then per method and
-  operator) the number of easy and hard tasks, the average steps on each, the average and
-  standard deviation of the steps, the success rate and the mean final R. Easy and hard are
+  operator) the number of easy and hard tasks, the average steps on each (with the 95 %
+  confidence interval of the mean; a trial that never got flat counts the protocol's maximum),
+  the average and standard deviation of the steps, the success rate and the mean final R. Easy and hard are
   the paper's split: 2-means on the initial relative coverage R0 of all trials read
   (`flatten.metrics.classify_difficulty`), so one task has the same label for every method.
 - `steps_histogram.png`: how many steps each method needed (trials that never got flat in
@@ -53,6 +54,15 @@ class Trial:
     stop_reason: str
     relative_coverage: list[float]
     difficulty: str = ""
+    max_steps: int | None = None  # the protocol's, from the stored config
+
+    @property
+    def counted_steps(self) -> int:
+        """Steps to flat; a trial that never got flat (however it stopped: the maximum, the
+        cloth pushed out of reach) counts the protocol's maximum, a lower bound on what it needed."""
+        if self.success or self.max_steps is None:
+            return self.steps
+        return max(self.steps, self.max_steps)
 
     @property
     def initial_R(self) -> float:
@@ -88,9 +98,12 @@ def load_trial(path: Path) -> Trial:
     steps = data["steps"]
     if not isinstance(steps, int) or isinstance(steps, bool) or steps < 0:
         raise ValueError(f"steps is not a non-negative integer ({steps!r})")
+    protocol = (data.get("config") or {}).get("protocol") or {}
+    max_steps = protocol.get("max_steps") if isinstance(protocol, dict) else None
     return Trial(path=path, method=str(data["method"]), operator=str(data["operator"]), trial=int(data["trial"]),
                  steps=steps, success=bool(data["success"]), stop_reason=str(data["stop_reason"]),
-                 relative_coverage=[float(x) for x in rc])
+                 relative_coverage=[float(x) for x in rc],
+                 max_steps=max_steps if isinstance(max_steps, int) and not isinstance(max_steps, bool) else None)
 
 
 def find_results(dirs: Sequence[Path]) -> list[Path]:
@@ -148,9 +161,9 @@ def _ci95(xs: Sequence[float]) -> float | None:
 
 def summarize(trials: list[Trial]) -> dict[str, Any]:
     kept = [t for t in trials if not t.excluded]
-    easy = [t.steps for t in kept if t.difficulty == "easy"]
-    hard = [t.steps for t in kept if t.difficulty == "hard"]
-    steps = [t.steps for t in kept]
+    easy = [t.counted_steps for t in kept if t.difficulty == "easy"]
+    hard = [t.counted_steps for t in kept if t.difficulty == "hard"]
+    steps = [t.counted_steps for t in kept]
     return {
         "trials": len(kept), "easy": len(easy), "hard": len(hard),
         "easy_steps_mean": _mean(easy), "easy_steps_std": _std(easy), "easy_steps_ci95": _ci95(easy),

@@ -127,3 +127,21 @@ def test_cli_bad_input_one_line_errors_and_warnings(sweep, tmp_path):
     assert "1 file(s) left out" in (out / "report.md").read_text()
     good = run(make_sweep(tmp_path / "good"))
     assert good.returncode == 0 and good.stderr == ""
+
+
+def test_a_trial_that_never_got_flat_counts_the_protocol_maximum(tmp_path):
+    # one stopped early (the cloth pushed out of reach at step 4), one flat in 3; max 20
+    for trial, steps, success, stop in ((0, 4, False, "unreachable: the drag's end is out of the arm's reach"),
+                                        (1, 3, True, "flat")):
+        d = tmp_path / f"trial_{trial}"
+        d.mkdir()
+        (d / "results.json").write_text(json.dumps({
+            "backend": "sapien", "method": "heuristic", "operator": "gentle", "trial": trial, "steps": steps,
+            "success": success, "stop_reason": stop, "relative_coverage": [0.9] * steps + [0.95 if not success else 0.995],
+            "complete": True, "config": {"protocol": {"name": "paper", "max_steps": 20}}}))
+    trials, bad = load_all([tmp_path])
+    assert not bad and sorted(t.counted_steps for t in trials) == [3, 20]
+    label_difficulty(trials)
+    from flatten.report import table
+
+    assert row(table(trials), "method", "heuristic", "all")["steps_mean"] == pytest.approx(11.5)
