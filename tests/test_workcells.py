@@ -175,6 +175,27 @@ def test_direction_to_base_matches_the_camera(cell):
     np.testing.assert_allclose(d, [1.0, 0.0, 0.0], atol=1e-3)
 
 
+def test_cloth_is_stepped_only_while_something_moves_it(cell):
+    if cell.name != "pybullet":
+        pytest.skip("PyBullet's cloth freezes at rest (its steps cost ~20 ms); SAPIEN's always steps")
+    cell.make_flat()
+    cloth, dt = cell.cloth, cell.cloth.params.dt
+    ball = np.array([0.45, 0.0, cell.table_z + robot_model.BALL_RADIUS + 0.0005])
+    steps = cloth.steps
+    for _ in range(50):  # pressing, holding still: pinched, frozen
+        cloth.step(ball, np.zeros(3))
+    assert cloth.pinched and cloth.steps == steps
+    for _ in range(100):  # dragging: every step
+        ball = ball + [0.05 * dt, 0.0, 0.0]
+        cloth.step(ball, np.array([0.05, 0.0, 0.0]))
+    assert cloth.steps == steps + 100
+    for _ in range(round(2 * cloth.params.settle_s / dt)):  # stopped: it settles, then freezes
+        cloth.step(ball, np.zeros(3))
+    settled = cloth.steps - steps - 100
+    assert 0 < settled <= round(cloth.params.settle_s / dt) and not cloth.active
+    assert cell.health() is None
+
+
 def test_segmentation_matches_the_exact_mask(cell):
     if cell.name != "pybullet":
         pytest.skip("only PyBullet's ground truth has the exact mask (its segmentation buffer)")

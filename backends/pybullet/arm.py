@@ -16,7 +16,8 @@ from flatten.sim_arm import ArmConfig, ImpedanceArm, PressDragConfig
 
 from .scene import BulletScene
 
-# Bullet's cloth is stepped from pinch_gap on: a slow creep costs cloth time.
+# 4 mm/s: the creep once cost cloth time (the cloth is now frozen while the finger only moves
+# down, so 1 mm/s would cost arm steps only; kept so that the touch-down stays as it was).
 PRESS_DEFAULTS = {"touch_speed": 0.004}
 
 

@@ -9,11 +9,15 @@ ball is anchored (`createSoftBodyAnchor`) to the finger proxy, which follows the
 x, y and never goes lower than where it pinched (the nodes are not pushed into the table);
 the anchors are removed when the ball rises above that height.
 
-Why a world of its own: Bullet's cloth-table contact costs ~6 us per node and step here
-(40x40 at 1/240 s: ~11 s wall per simulated second; the free cloth alone 0.7 s), and only
-pinches move a cloth that nothing else touches. So the cloth is stepped only while it is
-held (pinched or grabbed) and for `settle_s` after a release; otherwise it is at rest and
-frozen, and the arm's free-space motions cost nothing on the cloth side.
+Why a world of its own: Bullet's cloth costs ~20 ms per step at 25x25 here (its implicit
+spring damping is a conjugate-residual solve of ~80-130 iterations over every link; ~5 s
+wall per simulated second), and only the finger and the operator's hand move a cloth that
+nothing else touches. So the cloth is stepped only while something moves it: while the
+operator's hand holds it, and from a disturbance (a release, a pinching finger that moved
+`still_m` sideways, new anchors) until it is at rest again (rms horizontal node speed
+under `rest_speed` for `rest_s`) or `settle_s` has passed. Otherwise it is frozen: the
+arm's free-space motions, and a finger that presses or holds still, cost nothing on the
+cloth side (a pinch by a finger that holds still moves the nodes ~0.02 mm in 0.3 s).
 
 Conventions: metres, seconds, z up, the table top is the plane z = table_z (the robot base
 frame is Bullet's world frame).
@@ -51,7 +55,13 @@ class BulletClothParams:
     use_self_collision: bool = False  # costly; folds then pass through each other
     thickness: float = 0.003  # for the visual's and the tests' top surface
     dt: float = 1.0 / 240.0  # cloth time step (1/120 exploded)
-    settle_s: float = 0.3  # s the cloth keeps being stepped after a release
+    settle_s: float = 0.3  # s the cloth keeps being stepped, at most, after a disturbance
+    rest_speed: float = 0.005  # m/s: rms horizontal node speed under which the cloth is at rest
+    # (its floor is 1-4 mm/s: nodes creep where layers overlap; vertically every node bobs by
+    # g dt^2 a step on the table, so only x, y count) ...
+    rest_s: float = 0.025  # ... for this long: then it is frozen before settle_s is up
+    still_m: float = 1e-4  # m: a pinching finger that moved less than this sideways since the
+    # cloth was last disturbed leaves it frozen (pressing, holding, lifting off)
     # pinch rule (see the module docstring)
     pinch_gap: float = 0.002  # m: ball bottom this close to the table pinches
     pinch_radius: float = 0.02  # m: nodes this close (x, y) to the ball centre are held ...
@@ -87,7 +97,8 @@ class BulletClothParams:
                      "pinch_gap", "pinch_radius", "blowup_distance", "sink_tolerance"):
             if getattr(self, name) <= 0:
                 fail(name, "> 0")
-        for name in ("spring_bending_stiffness", "spring_damping_stiffness", "friction", "settle_s", "pinch_layer"):
+        for name in ("spring_bending_stiffness", "spring_damping_stiffness", "friction", "settle_s", "pinch_layer",
+                     "rest_speed", "rest_s", "still_m"):
             if getattr(self, name) < 0:
                 fail(name, ">= 0")
         if self.dt > 1.0 / 200.0:
@@ -180,22 +191,38 @@ class BulletCloth:
         self._pinch_z = 0.0
         self._pinch_floor = 0.0
         self._grab: list[int] = []
-        self._settle_left = 0.0
+        self._still_xy = np.zeros(2)  # where the pinching finger last disturbed the cloth
+        self._settle_steps = 0  # steps left to settle after the last disturbance
+        self._rest_steps = 0  # consecutive steps at rest
         self._fault: str | None = None
         # let the sheet come to rest on the table
-        for _ in range(int(round(0.1 / prm.dt))):
+        for _ in range(round(0.1 / prm.dt)):
             self._step_world()
+        self._settle_steps = 0
         self.time = 0.0
 
     def _read(self) -> np.ndarray:
         return np.asarray(self.client.getMeshData(self.body, -1, flags=p.MESH_DATA_SIMULATION_MESH)[1], float)
 
     def _step_world(self) -> None:
+        prm = self.params
+        x0 = self._x
         self.client.stepSimulation()
-        self.time += self.params.dt
+        self.time += prm.dt
         self.steps += 1
         self._x = self._read()
         self._fault = None
+        dxy = self._x[:, :2] - x0[:, :2]
+        at_rest = float(np.sqrt(np.mean(np.sum(dxy * dxy, axis=1)))) < prm.rest_speed * prm.dt
+        self._rest_steps = self._rest_steps + 1 if at_rest else 0
+        self._settle_steps -= 1  # (while the hand holds the cloth it is stepped anyway)
+        if self._rest_steps >= max(1, round(prm.rest_s / prm.dt)):
+            self._settle_steps = 0
+
+    def _disturb(self) -> None:
+        """Something moved the cloth: step it until it is at rest again (settle_s at most)."""
+        self._settle_steps = max(1, math.ceil(self.params.settle_s / self.params.dt - 1e-9))
+        self._rest_steps = 0
 
     def _place(self, body: int, position, velocity) -> None:
         self.client.resetBasePositionAndOrientation(body, [float(v) for v in position], [0, 0, 0, 1])
@@ -203,8 +230,8 @@ class BulletCloth:
 
     @property
     def active(self) -> bool:
-        """Whether the cloth is held or still settling (else it is at rest, and frozen)."""
-        return bool(self._pinch or self._grab or self._settle_left > 0)
+        """Whether the cloth is held by the hand or still settling (else it is at rest, and frozen)."""
+        return bool(self._grab or self._settle_steps > 0)
 
     # ------------------------------------------------------------------ the finger
     def step(self, ball: np.ndarray | None = None, ball_velocity: np.ndarray | None = None,
@@ -217,8 +244,6 @@ class BulletCloth:
         if not (force or self.active):
             return False
         self._step_world()
-        if not (self._pinch or self._grab):
-            self._settle_left -= self.params.dt
         return True
 
     def _update_pinch(self, ball: np.ndarray, velocity: np.ndarray) -> None:
@@ -239,6 +264,7 @@ class BulletCloth:
             self._place(self.finger, ball, np.zeros(3))
             self._pinch = [self.client.createSoftBodyAnchor(self.body, int(i), self.finger, -1) for i in ids]
             self.pinched_nodes = ids
+            self._still_xy = ball[:2].copy()  # anchors hold the nodes where they are: no disturbance
             return
         if ball[2] > self._pinch_z + 1e-4:
             self._release(self._pinch)
@@ -254,13 +280,17 @@ class BulletCloth:
             new = np.flatnonzero(near)
             self._pinch += [self.client.createSoftBodyAnchor(self.body, int(i), self.finger, -1) for i in new]
             self.pinched_nodes = np.concatenate([self.pinched_nodes, new])
+            self._disturb()
+        if np.hypot(*(ball[:2] - self._still_xy)) > prm.still_m:
+            self._still_xy = ball[:2].copy()
+            self._disturb()
         pos = np.array([ball[0], ball[1], self._pinch_z])
         self._place(self.finger, pos, [velocity[0], velocity[1], 0.0])
 
     def _release(self, anchors: list[int]) -> None:
         for a in anchors:
             self.client.removeConstraint(a)
-        self._settle_left = self.params.settle_s
+        self._disturb()
 
     @property
     def pinched(self) -> bool:
@@ -281,9 +311,12 @@ class BulletCloth:
         self._grab = []
 
     def settle(self, seconds: float) -> None:
-        for _ in range(max(0, int(math.ceil(seconds / self.params.dt)))):
+        """Step until the cloth is at rest (`rest_speed` for `rest_s`), `seconds` at most."""
+        self._settle_steps = max(0, math.ceil(seconds / self.params.dt - 1e-9))
+        self._rest_steps = 0
+        while self._settle_steps > 0:
             self._step_world()
-        self._settle_left = 0.0
+        self._settle_steps = 0
 
     # ------------------------------------------------------------------ state
     def positions(self) -> np.ndarray:
@@ -342,20 +375,22 @@ class BulletCloth:
         self._tmp.cleanup()
 
 
-def bench_cloth(seconds: float = 2.0, resolution: int = 25) -> dict:
-    """The cloth alone, pinched and dragged at 5 cm/s (every step simulated)."""
-    cloth = BulletCloth(BulletClothParams(resolution=resolution))
+def bench_cloth(seconds: float = 2.0, resolution: int = 25, params: BulletClothParams | None = None) -> dict:
+    """The cloth alone, pinched and dragged at 5 cm/s (every step simulated); `params`
+    (default: the defaults at `resolution`)."""
+    cloth = BulletCloth(params or BulletClothParams(resolution=resolution))
     r = cloth.ball_radius
     ball = np.array([0.5 - 0.1, 0.0, r + 0.001])
     vel = np.array([0.05, 0.0, 0.0])
     steps = max(1, round(seconds / cloth.params.dt))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(steps):
         cloth.step(ball, vel, force=True)
         ball = ball + vel * cloth.params.dt
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     sim = steps * cloth.params.dt
     health = cloth.health()
     cloth.close()
-    return {"resolution": resolution, "sim_seconds": round(sim, 3), "wall_seconds": round(wall, 3),
-            "sim_seconds_per_wall_second": round(sim / wall, 4), "health": health}
+    return {"resolution": cloth.params.resolution, "sim_seconds": round(sim, 3), "wall_seconds": round(wall, 3),
+            "sim_seconds_per_wall_second": round(sim / wall, 4), "cpu_seconds_per_sim_second": round(cpu / sim, 3),
+            "health": health}

@@ -15,8 +15,10 @@ pinhole (measured with markers and the chessboard's outline, at 720x720, 640x480
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -25,6 +27,7 @@ from flatten.hal import Camera, Frame, Intrinsics
 
 from ._quiet import connect, p
 
+T = TypeVar("T")
 GL_T_CV = np.diag([1.0, -1.0, -1.0, 1.0])  # pose of the OpenCV camera frame in the GL one (self-inverse)
 
 
@@ -83,6 +86,7 @@ class BulletScene:
         c.setTimeStep(cfg.timestep)
         c.setPhysicsEngineParameter(deterministicOverlappingPairs=1)
         self.time = 0.0
+        self._cache: dict[str, Any] = {}  # what was read from Bullet since the last step
         self.table = self._add_table()
         self._add_floor_and_pedestal()
         self.urdf_path = Path(cfg.robot_urdf or robot_model.panda_finger_urdf())
@@ -142,16 +146,29 @@ class BulletScene:
     def table_top_z(self) -> float:
         return self.config.table_top_z
 
+    # The controller reads q, qdot, the ball and the contact force several times per physics
+    # step (torque, trace, step hooks); each is read from Bullet once per step and cached.
+    def _cached(self, key: str, read: Callable[[], T]) -> T:
+        value = self._cache.get(key)
+        if value is None:
+            value = self._cache[key] = read()
+        return value
+
+    def _joint_states(self) -> tuple[np.ndarray, np.ndarray]:
+        states = self.client.getJointStates(self.robot, self.joints)
+        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+
     def q(self) -> np.ndarray:
-        return np.array([s[0] for s in self.client.getJointStates(self.robot, self.joints)])
+        return self._cached("joints", self._joint_states)[0].copy()
 
     def qd(self) -> np.ndarray:
-        return np.array([s[1] for s in self.client.getJointStates(self.robot, self.joints)])
+        return self._cached("joints", self._joint_states)[1].copy()
 
     def set_q(self, q, qd=None) -> None:
         qd = np.zeros(len(self.joints)) if qd is None else qd
         for j, a, v in zip(self.joints, q, qd):
             self.client.resetJointState(self.robot, j, float(a), float(v))
+        self._cache.clear()
 
     def apply_torque(self, tau: np.ndarray) -> None:
         self.client.setJointMotorControlArray(self.robot, self.joints, p.TORQUE_CONTROL,
@@ -159,6 +176,7 @@ class BulletScene:
 
     def step(self) -> None:
         self.client.stepSimulation()
+        self._cache.clear()
         self.time += self.config.timestep
 
     def link_pose(self, link: int) -> np.ndarray:
@@ -170,11 +188,18 @@ class BulletScene:
 
     def ball_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Ball centre (the tool frame) position and linear velocity, world = base frame."""
+        pos, vel = self._cached("ball", self._read_ball)
+        return pos.copy(), vel.copy()
+
+    def _read_ball(self) -> tuple[np.ndarray, np.ndarray]:
         s = self.client.getLinkState(self.robot, self.tool_link, computeLinkVelocity=1, computeForwardKinematics=1)
         return np.asarray(s[4], float), np.asarray(s[6], float)
 
     def contact_force(self) -> float:
         """Upward force (N) of the table on the finger ball in the last step."""
+        return self._cached("force", self._read_contact_force)
+
+    def _read_contact_force(self) -> float:
         total = 0.0
         for cp in self.client.getContactPoints(self.robot, self.table, self.ball_link, -1):
             total += cp[9] * cp[7][2]  # normal force along the normal on the table (B -> A)

@@ -4,9 +4,10 @@
 Both worlds are DIRECT-mode `BulletClient`s owned by the workcell (no module-level
 pybullet state). The arm steps at 1/480 s under the shared impedance controller; every
 `cloth_every` arm steps the cloth world gets the ball's pose and velocity and steps once
-(1/240 s) if the cloth is held or settling (see backends/pybullet/cloth.py for why a cloth
-at rest is frozen). Each capture rebuilds the cloth's visual proxy from the soft body's
-nodes (smooth normals, so wrinkles show as shading in the TinyRenderer).
+(1/240 s) if something moves it or it is still settling (see backends/pybullet/cloth.py for
+why a cloth at rest, or held by a finger that holds still, is frozen). Each capture rebuilds
+the cloth's visual proxy from the soft body's nodes (smooth normals, so wrinkles show as
+shading in the TinyRenderer).
 """
 
 from __future__ import annotations

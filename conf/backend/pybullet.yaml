@@ -7,8 +7,9 @@ cloth_every: 2               # arm physics steps (1/480 s) per cloth step (cloth
 visual_lift_m: 0.001         # the rendered cloth sits this far above the soft body's nodes
 cloth:                       # backends/pybullet/cloth.py BulletClothParams
   size_m: 0.35
-  resolution: 25             # SAPIEN's cloth is 40x40; Bullet's cloth-table contact costs ~2.5x per
-                             # node more here, 25x25 keeps a paper trial near 4 min on one core
+  resolution: 25             # SAPIEN's cloth is 40x40; Bullet's cloth costs ~20 ms a step at 25x25
+                             # (~n^3.5: 20x20 ~11 ms, 30x30 ~42 ms); 25x25 keeps a paper trial under 4 min
+                             # on one core (python -m flatten.bench sim backend=pybullet)
   mass_kg: 0.1
   spring_elastic_stiffness: 40.0   # checked stable at dt 1/240; stiffer exploded
   spring_bending_stiffness: 0.2    # 2.0 sprang a folded-over flap back open within 0.6 s
@@ -17,8 +18,12 @@ cloth:                       # backends/pybullet/cloth.py BulletClothParams
   collision_margin: 0.003
   use_face_contact: true
   use_self_collision: false
-  dt: 0.004166666666666667   # 1/240 s (1/120 exploded)
-  settle_s: 0.3              # cloth keeps stepping this long after the finger lets go
+  dt: 0.004166666666666667   # 1/240 s: explicit springs with implicit damping are stable while
+                             # dt * elastic / damping < 2, i.e. dt < 1/200 s here (1/120 exploded)
+  settle_s: 0.3              # s the cloth keeps stepping, at most, after something moved it
+  rest_speed: 0.005          # m/s: rms sideways node speed under which it is at rest (floor 1-4 mm/s) ...
+  rest_s: 0.025              # ... for this long: then it is frozen before settle_s is up
+  still_m: 0.0001            # m: a pinching finger that moved less sideways leaves the cloth frozen
   pinch_gap: 0.002           # ball bottom this close to the table pinches the cloth under it
   pinch_radius: 0.02
 crumple:                     # how the simulated operator moves the cloth (step 3)
@@ -31,7 +36,7 @@ scene:                       # backends/pybullet/scene.py SceneConfig
   shadows: true
 arm:                         # flatten/sim_arm.py ArmConfig
   observe_height: 0.6       # m: a 0.69 m wide view, so a cloth that slid stays in it
-  move_speed: 0.25
+  move_speed: 0.5            # m/s: free-space moves (approach, return to observe) off the cloth
 press:                       # flatten/sim_arm.py PressDragConfig (defaults: backends/pybullet/arm.py PRESS_DEFAULTS)
   press_force: 4.0
   drag_speed: 0.05
