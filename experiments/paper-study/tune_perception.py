@@ -116,12 +116,17 @@ def main(argv: list[str]) -> None:
 
     rng = np.random.default_rng(0)
     reference = {"oracle": [], "random": []}
+    unseen = []  # states whose image the segmentation finds no cloth in: every method scores 0 there
     for s in range(n):
         plans = plan_drags(states["vertices"][s], states["rest"][s], DRAG_M, INFLUENCE_M, 0.01, 200, 0.0, rng)
         reference["oracle"].append(plans[0].gain)
         random = make_policy("random")
-        reference["random"].append(np.mean([action_gain(states, s, clothes[s], a.pixel, a.direction) for a in
-                                            (random.act(observation(states, s), rng) for _ in range(20))]))
+        try:
+            reference["random"].append(np.mean([action_gain(states, s, clothes[s], a.pixel, a.direction) for a in
+                                                (random.act(observation(states, s), rng) for _ in range(20))]))
+        except NoClothError:
+            unseen.append(str(states["label"][s]))
+            reference["random"].append(0.0)
     rows = []
     t0 = time.perf_counter()
     for values in itertools.product(*GRID.values()):
@@ -139,7 +144,7 @@ def main(argv: list[str]) -> None:
                      "positive_share": float(np.mean(np.array(gains) > 0)), "gains_m": [round(g, 4) for g in gains]})
     rows.sort(key=lambda r: -r["mean_gain_m"])
     summary = {"backend": backend, "states": [str(x) for x in states["label"]], "drag_m": DRAG_M,
-               "influence_m": INFLUENCE_M, "grid": GRID, "search_wall_s": round(time.perf_counter() - t0, 1),
+               "influence_m": INFLUENCE_M, "grid": GRID, "no_cloth_segmented": unseen, "search_wall_s": round(time.perf_counter() - t0, 1),
                "oracle_mean_gain_m": float(np.mean(reference["oracle"])),
                "random_mean_gain_m": float(np.mean(reference["random"]))}
     with open(out / f"tuning_{backend}.jsonl", "w") as f:
