@@ -3,8 +3,8 @@
 # and 15 states (trials 100-104 x gentle, moderate, heavy) as for SAPIEN (tuning_pybullet.jsonl).
 # Outcome: this setting +0.04 m (53 % of its drags gain), the default (wavelength 24, aspect
 # 0.5, blocks 60) -0.59 (rank 46 of 60); random drags -0.72, the oracle's best +1.28. Short
-# wavelengths (12-16 px) and 80 px blocks lead (the TinyRenderer's flat shading shows folds,
-# not fine wrinkles); heavy:103 showed no cloth to the segmentation and scores 0 for all.
+# wavelengths (12-16 px) and 80 px blocks lead; heavy:103 showed no cloth to the segmentation
+# and scores 0 for every setting.
 segment:
   mode: auto
   auto_threshold: 4.0
