@@ -222,6 +222,8 @@ class ImpedanceArm(hal.Arm):
         self._hooks: list[tuple[StepHook, int]] = []
         self._trace: dict[str, list] | None = None  # filled by step() during press_drag
         self._phase = 0
+        # the last drag press_yaw solved, ((start xy, end xy), yaw): press_drag follows press_refusal
+        self._press_yaw_of: tuple[tuple, float | None] | None = None
         self.steps = 0
         q = self.q()
         self.target = self.model.fk(q)
@@ -315,10 +317,14 @@ class ImpedanceArm(hal.Arm):
         both ends of a drag, or None. The finger is round, so any turn presses alike, and
         the observe orientation alone ran into the wrist's joint limits on the table's sides
         (the drag's end (0.397, 0.284) m was refused)."""
-        for yaw in PRESS_YAWS:
-            if all(self.reachable(self.tool_down_pose(self._ball_on_table(p), yaw)) for p in (start, end)):
-                return yaw
-        return None
+        key = (tuple(np.round(np.asarray(start, float)[:2], 6)), tuple(np.round(np.asarray(end, float)[:2], 6)))
+        if self._press_yaw_of is not None and self._press_yaw_of[0] == key:
+            return self._press_yaw_of[1]  # press_refusal just solved this drag: press_drag reuses it
+        found = next((yaw for yaw in PRESS_YAWS
+                      if all(self.reachable(self.tool_down_pose(self._ball_on_table(p), yaw)) for p in (start, end))),
+                     None)
+        self._press_yaw_of = (key, found)
+        return found
 
     def _ball_on_table(self, point) -> np.ndarray:
         return np.array([point[0], point[1], self.table_top_z + robot_model.BALL_RADIUS])

@@ -29,7 +29,7 @@ sys.path.insert(0, str(REPO))
 
 from flatten.cli import UsageError, fail
 from flatten.gabor import GaborParams
-from flatten.geometry import direction_to_base, pixel_to_base
+from flatten.geometry import depth_at, direction_to_base, pixel_to_base
 from flatten.hal import Intrinsics
 from flatten.perception import NoClothError
 from flatten.policies import Observation, make_policy
@@ -88,10 +88,8 @@ def intrinsics_of(k: np.ndarray) -> Intrinsics:
 
 def action_gain(states: dict[str, np.ndarray], s: int, cloth: ClothErrors, pixel, direction_px) -> float:
     intr, base_T_cam, z = intrinsics_of(states["K"][s]), states["base_T_cam"][s], float(states["table_z"][s])
-    depth = states["depth"][s]
-    u, v = int(round(pixel[0])), int(round(pixel[1]))
-    d = float(depth[v, u]) if np.isfinite(depth[v, u]) else None
-    start = pixel_to_base(pixel, intr, base_T_cam, z, d)
+    # the press the procedure would make of this pixel (flatten.procedure maps it the same way)
+    start = pixel_to_base(pixel, intr, base_T_cam, z, depth_at(states["depth"][s], pixel))
     direction = direction_to_base(pixel, direction_px, intr, base_T_cam, z)
     return cloth.drag_gain(start[:2], direction[:2], DRAG_M, INFLUENCE_M)
 
