@@ -4,7 +4,7 @@ defaults:
   - method: proposed
   - operator: moderate
   - protocol: paper
-  - perception: default
+  - perception: ${backend}   # each camera's own tuned settings (perception=default: the paper-like ones)
   - _self_
 
 trial: 0

@@ -19,11 +19,9 @@ from flatten.cli import UsageError, dataclass_from, fail, parse_overrides, take_
 from flatten.gabor import GaborParams
 from flatten.overlay import draw_overlay
 from flatten.perception import NoClothError, center_of_mass
-from flatten.policies import Observation, make_policy, policy_names
+from flatten.policies import Observation, image_policy_names, make_policy, policy_names
 from flatten.segmentation import SegmentParams, coverage_of, segment_cloth
 
-# the methods that decide from one image (human needs a person, replay a source, oracle a simulator)
-IMAGE_METHODS = ("heuristic", "proposed", "random")
 USAGE = "usage: python -m flatten.perceive IMAGE [out=overlay.png] [method=proposed] [seed=0] [gabor.KEY=V] [segment.KEY=V]"
 
 
@@ -47,10 +45,11 @@ def main(argv: list[str]) -> dict:
     seed = overrides.pop("seed", 0)
     if overrides:
         raise UsageError(f"unknown key {sorted(overrides)[0]}; {USAGE}")
-    if method not in IMAGE_METHODS:
+    image_methods = image_policy_names()
+    if method not in image_methods:
         hint = " (it needs a trial: python -m flatten.run)" if method in policy_names() else ""
         raise UsageError(f"method {method!r} cannot decide from an image alone{hint}; choose one of: "
-                         f"{', '.join(IMAGE_METHODS)}")
+                         f"{', '.join(image_methods)}")
     if not isinstance(seed, int):
         raise UsageError(f"seed must be an integer, got {seed!r}")
     params = {"segment": segment} | ({"gabor": gabor} if method == "proposed" else {})

@@ -35,6 +35,8 @@ def test_perceive_bad_input_gives_one_line_errors(tmp_path):
         (["flatten.perceive", str(tmp_path / "missing.png")], "not found"),
         (["flatten.perceive", str(EXAMPLE), "method=nope"], "choose one of: heuristic, proposed, random"),
         (["flatten.perceive", str(EXAMPLE), "method=oracle"], "cannot decide from an image alone (it needs a trial"),
+        (["flatten.perceive", str(EXAMPLE), "method=human"], "cannot decide from an image alone (it needs a trial"),
+        (["flatten.perceive", str(EXAMPLE), "method=replay"], "cannot decide from an image alone (it needs a trial"),
         (["flatten.perceive", str(EXAMPLE), "gabor.n_orientations=1"], "gabor.n_orientations must be >= 2"),
         (["flatten.perceive", str(EXAMPLE), "gabor.colour=3"], "unknown key gabor.colour"),
         (["flatten.perceive"], "usage"),

@@ -13,7 +13,7 @@ from flatten.policies.proposed import ProposedPolicy
 from flatten.policies.random_point import RandomPolicy
 from flatten.policies.replay import ReplayPolicy
 
-__all__ = ["Action", "Observation", "Policy", "TrialStop", "make_policy", "policy_class", "policy_fields", "policy_names"]
+__all__ = ["Action", "Observation", "Policy", "TrialStop", "make_policy", "policy_class", "image_policy_names", "policy_fields", "policy_names"]
 
 
 def _registry() -> dict[str, type]:
@@ -23,6 +23,12 @@ def _registry() -> dict[str, type]:
 
 def policy_names() -> list[str]:
     return sorted(_registry())
+
+
+def image_policy_names() -> list[str]:
+    """The methods that decide from one image alone: those without a `begin_trial` hook (the
+    hook is how the others get what they need: a simulator, a person's browser, a recording)."""
+    return sorted(name for name, cls in _registry().items() if not hasattr(cls, "begin_trial"))
 
 
 def policy_class(name: str) -> type | None:
