@@ -8,6 +8,10 @@ Reads every `results.json` under the DIRs and writes, into `out` (default: the f
   the average and standard deviation of the steps, the success rate and the mean final R. Easy and hard are
   the paper's split: 2-means on the initial relative coverage R0 of all trials read
   (`flatten.metrics.classify_difficulty`), so one task has the same label for every method.
+- `paired.csv` (and a section of `report.md`): each pair of methods over the tasks both ran
+  (same backend, operator, trial and seed, so the same wrinkled cloth): the mean difference in
+  counted steps and in final R with its 95 % interval, and on how many tasks each needed fewer
+  steps. Pairing removes the task-to-task spread that dominates the per-method intervals.
 - `steps_histogram.png`: how many steps each method needed (trials that never got flat in
   their own bar), and `coverage_per_step.png`: the mean R after each step with its spread
   (a trial that stopped keeps its last R).
@@ -41,6 +45,8 @@ REQUIRED = ("method", "operator", "trial", "steps", "success", "stop_reason", "r
 CSV_COLUMNS = ("group", "method", "operator", "trials", "easy", "hard", "easy_steps_mean", "easy_steps_std",
                "easy_steps_ci95", "hard_steps_mean", "hard_steps_std", "hard_steps_ci95", "steps_mean", "steps_std",
                "steps_ci95", "success_rate", "final_R_mean", "excluded")
+PAIRED_COLUMNS = ("method_a", "method_b", "tasks", "steps_diff_mean", "steps_diff_ci95", "final_R_diff_mean",
+                  "final_R_diff_ci95", "a_fewer_steps", "b_fewer_steps")
 
 
 @dataclass
@@ -55,6 +61,13 @@ class Trial:
     relative_coverage: list[float]
     difficulty: str = ""
     max_steps: int | None = None  # the protocol's, from the stored config
+    backend: str = ""
+    seed: int | None = None
+
+    @property
+    def task(self) -> tuple[str, str, int, int | None]:
+        """What makes two trials start from the same wrinkled cloth."""
+        return self.backend, self.operator, self.trial, self.seed
 
     @property
     def counted_steps(self) -> int:
@@ -103,7 +116,9 @@ def load_trial(path: Path) -> Trial:
     return Trial(path=path, method=str(data["method"]), operator=str(data["operator"]), trial=int(data["trial"]),
                  steps=steps, success=bool(data["success"]), stop_reason=str(data["stop_reason"]),
                  relative_coverage=[float(x) for x in rc],
-                 max_steps=max_steps if isinstance(max_steps, int) and not isinstance(max_steps, bool) else None)
+                 max_steps=max_steps if isinstance(max_steps, int) and not isinstance(max_steps, bool) else None,
+                 backend=str(data.get("backend", "")),
+                 seed=data["seed"] if isinstance(data.get("seed"), int) else None)
 
 
 def find_results(dirs: Sequence[Path]) -> list[Path]:
@@ -192,6 +207,29 @@ def table(trials: list[Trial]) -> list[dict[str, Any]]:
     return rows
 
 
+def paired_table(trials: list[Trial]) -> list[dict[str, Any]]:
+    """Each pair of methods (a, b) over the tasks both kept: differences a - b."""
+    by_method: dict[str, dict[tuple, Trial]] = {}
+    for t in trials:
+        if not t.excluded:
+            by_method.setdefault(t.method, {})[t.task] = t
+    rows = []
+    methods = sorted(by_method)
+    for i, a in enumerate(methods):
+        for b in methods[i + 1:]:
+            shared = sorted(set(by_method[a]) & set(by_method[b]), key=str)
+            if not shared:
+                continue
+            pairs = [(by_method[a][k], by_method[b][k]) for k in shared]
+            steps = [float(ta.counted_steps - tb.counted_steps) for ta, tb in pairs]
+            final = [ta.final_R - tb.final_R for ta, tb in pairs]
+            rows.append({"method_a": a, "method_b": b, "tasks": len(pairs),
+                         "steps_diff_mean": _mean(steps), "steps_diff_ci95": _ci95(steps),
+                         "final_R_diff_mean": _mean(final), "final_R_diff_ci95": _ci95(final),
+                         "a_fewer_steps": sum(d < 0 for d in steps), "b_fewer_steps": sum(d > 0 for d in steps)})
+    return rows
+
+
 def _csv_value(v: Any) -> Any:
     if v is None:
         return ""
@@ -200,12 +238,12 @@ def _csv_value(v: Any) -> Any:
     return v
 
 
-def to_csv(rows: list[dict[str, Any]]) -> str:
+def to_csv(rows: list[dict[str, Any]], columns: Sequence[str] = CSV_COLUMNS) -> str:
     buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=CSV_COLUMNS, lineterminator="\n")
+    w = csv.DictWriter(buf, fieldnames=columns, lineterminator="\n")
     w.writeheader()
     for r in rows:
-        w.writerow({k: _csv_value(r[k]) for k in CSV_COLUMNS})
+        w.writerow({k: _csv_value(r[k]) for k in columns})
     return buf.getvalue()
 
 
@@ -217,8 +255,30 @@ def _md(v: Any, digits: int = 2) -> str:
     return str(v)
 
 
+def _with_ci(mean: float | None, ci: float | None, digits: int = 2) -> str:
+    return _md(mean, digits) + (f" ± {_md(ci, digits)}" if ci is not None else "")
+
+
+def paired_markdown(paired: list[dict[str, Any]]) -> list[str]:
+    if not paired:
+        return []
+    lines = ["", "## Paired by task", "",
+             "Each pair of methods over the tasks both ran (the same wrinkled cloth): mean difference a - b "
+             "± half-width of its 95 % interval (Student's t on the paired differences; an interval that "
+             "excludes 0 is a difference the tasks' spread does not explain); fewer steps: on how many tasks "
+             "each needed fewer (counted) steps, the rest tie.", "",
+             "| a | b | tasks | steps a - b | final R a - b | a fewer steps | b fewer steps |",
+             "|---|---|---:|---:|---:|---:|---:|"]
+    for r in paired:
+        lines.append(f"| {r['method_a']} | {r['method_b']} | {r['tasks']} | "
+                     f"{_with_ci(r['steps_diff_mean'], r['steps_diff_ci95'])} | "
+                     f"{_with_ci(r['final_R_diff_mean'], r['final_R_diff_ci95'], 3)} | "
+                     f"{r['a_fewer_steps']} | {r['b_fewer_steps']} |")
+    return lines
+
+
 def to_markdown(rows: list[dict[str, Any]], trials: list[Trial], bad: list[tuple[Path, str]], cut: float | None,
-                sources: Sequence[Path]) -> str:
+                sources: Sequence[Path], paired: list[dict[str, Any]] | None = None) -> str:
     kept = [t for t in trials if not t.excluded]
     lines = ["# Flattening report", ""]
     lines.append(f"{len(trials)} trials from {', '.join(str(s) for s in sources)}"
@@ -242,12 +302,12 @@ def to_markdown(rows: list[dict[str, Any]], trials: list[Trial], bad: list[tuple
             if r["group"] != group:
                 continue
             name = " | ".join(str(r[k]) for k in keys)
-            easy_steps, hard_steps, all_steps = (
-                _md(r[f"{k}_mean"]) + (f" ± {_md(r[f'{k}_ci95'])}" if r[f"{k}_ci95"] is not None else "")
-                for k in ("easy_steps", "hard_steps", "steps"))
+            easy_steps, hard_steps, all_steps = (_with_ci(r[f"{k}_mean"], r[f"{k}_ci95"])
+                                                 for k in ("easy_steps", "hard_steps", "steps"))
             success = f"{100 * r['success_rate']:.0f} %" if r["success_rate"] is not None else "–"
             lines.append(f"| {name} | {r['trials']} | {r['easy']} | {r['hard']} | {easy_steps} | {hard_steps} | "
                          f"{all_steps} | {_md(r['steps_std'])} | {success} | {_md(r['final_R_mean'], 3)} |")
+    lines += paired_markdown(paired or [])
     lines += ["", "![steps](steps_histogram.png)", "", "![coverage](coverage_per_step.png)", ""]
     return "\n".join(lines)
 
@@ -324,10 +384,11 @@ def write_report(dirs: Sequence[Path], out: Path, warn=None) -> tuple[list[dict[
             raise UsageError(f"no readable results.json under {where} ({len(bad)} bad file(s), first: {bad[0][0]}: {bad[0][1]})")
         raise UsageError(f"no results.json under {where}")
     cut = label_difficulty(trials)
-    rows = table(trials)
+    rows, paired = table(trials), paired_table(trials)
     out.mkdir(parents=True, exist_ok=True)
     (out / "report.csv").write_text(to_csv(rows))
-    (out / "report.md").write_text(to_markdown(rows, trials, bad, cut, dirs))
+    (out / "paired.csv").write_text(to_csv(paired, PAIRED_COLUMNS))
+    (out / "report.md").write_text(to_markdown(rows, trials, bad, cut, dirs, paired))
     plot_steps_histogram(trials, out / "steps_histogram.png")
     plot_coverage(trials, out / "coverage_per_step.png")
     return rows, bad

@@ -93,6 +93,34 @@ def test_report_files_csv_markdown_and_plots(sweep):
         assert image is not None and image.shape[0] > 200 and image.std() > 10
 
 
+def test_methods_are_compared_pair_by_pair_over_the_tasks_both_ran(sweep):
+    write_report([sweep], sweep)
+    with open(sweep / "paired.csv") as f:
+        (pair,) = list(csv.DictReader(f))
+    # random's heavy trial 1 is excluded, so 3 shared tasks: steps 2-4, 3-6, 5-6 (-2, -3, -1: sd 1),
+    # final R 0.995-0.993, 0.992-0.94, 0.991-0.72; t(0.975, 2) = 4.303
+    assert (pair["method_a"], pair["method_b"], pair["tasks"]) == ("proposed", "random", "3")
+    assert float(pair["steps_diff_mean"]) == pytest.approx(-2.0)
+    assert float(pair["steps_diff_ci95"]) == pytest.approx(4.3027 / 3 ** 0.5, rel=1e-4)
+    assert float(pair["final_R_diff_mean"]) == pytest.approx((0.002 + 0.052 + 0.271) / 3, rel=1e-5)
+    assert (pair["a_fewer_steps"], pair["b_fewer_steps"]) == ("3", "0")
+    assert "| proposed | random | 3 | -2.00 ± 2.48 | 0.108 ± 0.355 | 3 | 0 |" in (sweep / "report.md").read_text()
+
+
+def test_trials_pair_only_on_the_same_cloth(tmp_path):
+    # the same operator and trial number on another backend (or with another seed) is another task
+    for backend, method, seed in (("sapien", "proposed", 1), ("pybullet", "random", 1), ("sapien", "random", 2)):
+        d = tmp_path / backend / method / str(seed)
+        d.mkdir(parents=True)
+        (d / "results.json").write_text(json.dumps({
+            "backend": backend, "method": method, "operator": "gentle", "trial": 0, "seed": seed, "steps": 1,
+            "success": True, "stop_reason": "flat", "relative_coverage": [0.9, 0.995], "complete": True}))
+    trials, _ = load_all([tmp_path])
+    from flatten.report import paired_table
+
+    assert paired_table(trials) == []
+
+
 def test_coverage_curves_carry_the_last_value_forward(sweep):
     trials, _ = load_all([sweep])
     label_difficulty(trials)
