@@ -12,6 +12,8 @@ Reads every `results.json` under the DIRs and writes, into `out` (default: the f
   (same backend, operator, trial and seed, so the same wrinkled cloth): the mean difference in
   counted steps and in final R with its 95 % interval, and on how many tasks each needed fewer
   steps. Pairing removes the task-to-task spread that dominates the per-method intervals.
+- a table of how each method's trials ended (the kind of `stop_reason`: flat, max_steps,
+  unreachable, ..., excluded ones included), in `report.md`.
 - `steps_histogram.png`: how many steps each method needed (trials that never got flat in
   their own bar), and `coverage_per_step.png`: the mean R after each step with its spread
   (a trial that stopped keeps its last R).
@@ -259,6 +261,23 @@ def _with_ci(mean: float | None, ci: float | None, digits: int = 2) -> str:
     return _md(mean, digits) + (f" ± {_md(ci, digits)}" if ci is not None else "")
 
 
+def stop_kind(stop_reason: str) -> str:
+    """`unreachable: the drag's end ...` -> `unreachable`."""
+    return stop_reason.split(":", 1)[0].strip() or "?"
+
+
+def endings_markdown(trials: list[Trial]) -> list[str]:
+    methods = sorted({t.method for t in trials})
+    kinds = sorted({stop_kind(t.stop_reason) for t in trials}, key=lambda k: (k != "flat", k))
+    lines = ["", "## How the trials ended", "", "Trials per method by the kind of `stop_reason` "
+             "(the excluded ones too).", "",
+             "| method | " + " | ".join(kinds) + " |", "|---|" + "---:|" * len(kinds)]
+    for m in methods:
+        counts = [sum(1 for t in trials if t.method == m and stop_kind(t.stop_reason) == k) for k in kinds]
+        lines.append(f"| {m} | " + " | ".join(str(c) for c in counts) + " |")
+    return lines
+
+
 def paired_markdown(paired: list[dict[str, Any]]) -> list[str]:
     if not paired:
         return []
@@ -307,6 +326,7 @@ def to_markdown(rows: list[dict[str, Any]], trials: list[Trial], bad: list[tuple
             success = f"{100 * r['success_rate']:.0f} %" if r["success_rate"] is not None else "–"
             lines.append(f"| {name} | {r['trials']} | {r['easy']} | {r['hard']} | {easy_steps} | {hard_steps} | "
                          f"{all_steps} | {_md(r['steps_std'])} | {success} | {_md(r['final_R_mean'], 3)} |")
+    lines += endings_markdown(trials)
     lines += paired_markdown(paired or [])
     lines += ["", "![steps](steps_histogram.png)", "", "![coverage](coverage_per_step.png)", ""]
     return "\n".join(lines)

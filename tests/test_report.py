@@ -88,6 +88,8 @@ def test_report_files_csv_markdown_and_plots(sweep):
     md = (sweep / "report.md").read_text()
     assert "| proposed | 4 | 2 | 2 | 2.50 ± 6.35 | 5.50 ± 6.35 | 4.00 ± 2.91 | 1.83 | 75 % | 0.970 |" in md
     assert "1 excluded" in md and "easy when R0 > 0.7500" in md
+    assert "| method | flat | max_steps | sim_unstable |" in md
+    assert "| proposed | 3 | 1 | 0 |" in md and "| random | 1 | 2 | 1 |" in md
     for name in ("steps_histogram.png", "coverage_per_step.png"):
         image = cv2.imread(str(sweep / name))
         assert image is not None and image.shape[0] > 200 and image.std() > 10
