@@ -33,6 +33,8 @@ from flatten.control import (
     CartesianImpedanceController,
     IKError,
     ImpedanceGains,
+    joint_impedance_torque,
+    pose_error,
 )
 from flatten.geometry import rot_z
 from flatten.operators import plan_crumple
@@ -84,6 +86,13 @@ class ArmConfig:
     settle_rot_tol: float = 5e-3  # rad
     settle_vel_tol: float = 5e-3  # m/s
     settle_timeout: float = 2.0  # s
+    # Coverage is compared between captures from the observe pose, so home() must end there
+    # (the study's captures all came within 2 mm and 0.2 deg); off by more, it moves again in
+    # joint space at `joint_speed` (rad/s, the fastest joint's mean) with `joint_stiffness`.
+    observe_pos_tol: float = 3e-3  # m
+    observe_rot_tol: float = 0.0175  # rad (1 deg)
+    joint_speed: float = 0.5
+    joint_stiffness: tuple[float, ...] = (600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0)  # N m / rad
 
 
 @dataclass
@@ -252,20 +261,23 @@ class ImpedanceArm(hal.Arm):
     def step(self, n: int = 1) -> None:
         """n physics steps with the controller in the loop, target held fixed."""
         for _ in range(n):
-            tau = self.controller.torque(self.q(), self.qd(), self.target, self.target_twist,
-                                         dt=self.dt, target_accel=self.target_accel)
-            self.apply_torque(tau)
-            self.step_physics()
-            self.steps += 1
-            if self._trace is not None:
-                self._trace["t"].append(self.time)
-                self._trace["ball"].append(self.ball_state()[0])
-                self._trace["force_z"].append(self.normal_force())
-                self._trace["phase"].append(self._phase)
-            for hook, every in self._hooks:
-                if self.steps % every == 0:
-                    pos, vel = self.ball_state()
-                    hook(self.time, pos, vel)
+            self._advance(self.controller.torque(self.q(), self.qd(), self.target, self.target_twist,
+                                                 dt=self.dt, target_accel=self.target_accel))
+
+    def _advance(self, tau: np.ndarray) -> None:
+        """One physics step under joint torques `tau`, traced and hooked."""
+        self.apply_torque(tau)
+        self.step_physics()
+        self.steps += 1
+        if self._trace is not None:
+            self._trace["t"].append(self.time)
+            self._trace["ball"].append(self.ball_state()[0])
+            self._trace["force_z"].append(self.normal_force())
+            self._trace["phase"].append(self._phase)
+        for hook, every in self._hooks:
+            if self.steps % every == 0:
+                pos, vel = self.ball_state()
+                hook(self.time, pos, vel)
 
     def hold(self, duration: float) -> None:
         self._stop_target()
@@ -429,9 +441,46 @@ class ImpedanceArm(hal.Arm):
         return (f"the drag from ({start[0]:.3f}, {start[1]:.3f}) to ({end[0]:.3f}, {end[1]:.3f}) m is out of the "
                 "arm's reach with the finger in any one orientation")
 
+    def move_joints(self, q_goal: np.ndarray) -> None:
+        """Move along a min-jerk path in joint space to `q_goal` (joint impedance), then hold
+        the Cartesian target where that leaves the tool."""
+        c = self.config
+        q0, dq = self.q(), np.asarray(q_goal, float) - self.q()
+        duration = max(float(np.abs(dq).max()) / c.joint_speed, 0.5)
+        n = max(1, int(np.ceil(duration / self.dt)))
+        stiffness = np.asarray(c.joint_stiffness, float)
+        for i in range(1, n + 1):
+            s, ds, _ = min_jerk(i / n)
+            self._advance(joint_impedance_torque(self.model, self.q(), self.qd(), q0 + s * dq, stiffness,
+                                                 qd_des=dq * ds / (n * self.dt)))
+        self.target = self.model.fk(np.asarray(q_goal, float))
+        self._stop_target()
+        self.controller.q_nullspace = np.asarray(q_goal, float).copy()
+        self.controller.reset()
+
+    def observe_pose_error(self) -> str | None:
+        """How far the tool is from the observe pose, when beyond the tolerances; else None."""
+        c = self.config
+        e = pose_error(self.tool_pose(), self.observe_pose())
+        moved, turned = float(np.linalg.norm(e[:3])), float(np.linalg.norm(e[3:]))
+        if moved <= c.observe_pos_tol and turned <= c.observe_rot_tol:
+            return None
+        return f"{moved * 1000:.1f} mm and {np.degrees(turned):.1f} deg off (joints {np.round(self.q(), 2).tolist()})"
+
     def home(self) -> float:
-        """Go to the observe pose (the home of this workcell)."""
-        return self.move_to(self.observe_pose())
+        """Go to the observe pose (the home of this workcell). A Cartesian return that ends
+        elsewhere (PyBullet: after a hard press near the base, joint 6 past its limit left the
+        camera 66 deg askew; the view of the table's edge read as R = 2.2, "flat") goes again
+        in joint space to the observe configuration; still off is a BackendError."""
+        error = self.move_to(self.observe_pose())
+        if self.observe_pose_error() is None:
+            return error
+        self.move_joints(self.observe_configuration())
+        error = self.move_to(self.observe_pose())
+        off = self.observe_pose_error()
+        if off is not None:
+            raise hal.BackendError(f"the arm did not get back to the observe pose: {off}")
+        return error
 
     def press_drag(self, start, direction, distance: float,
                    config: PressDragConfig | None = None) -> DragResult:

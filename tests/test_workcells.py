@@ -328,3 +328,29 @@ def test_a_press_out_of_reach_or_off_the_table_is_refused_before_any_motion(cell
     assert too_far and ("reach" in too_far or "off the table" in too_far)
     assert cell.arm.press_refusal(np.array([0.45, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]), 0.08) is None
     np.testing.assert_allclose(cell.arm.tool_pose(), before, atol=1e-6)
+
+
+def test_home_comes_back_to_the_observe_pose_from_a_contorted_arm(cell):
+    """Coverage is only comparable between captures from the observe pose. The posture a hard
+    press near the base left in the PyBullet study (wrist far off, the camera 66 deg askew):
+    home() must still end at the observe pose, and say so in one line when it cannot."""
+    from flatten.hal import BackendError
+
+    cell.make_flat()
+    arm = cell.arm
+    contorted = arm.model.clip_q(np.array([1.29, -1.127, -0.708, -2.351, 2.051, 3.822, 0.198]), margin=0.05)
+    arm.reset(contorted)
+    assert arm.observe_pose_error() is not None
+    arm.home()
+    assert arm.observe_pose_error() is None
+    frame = cell.observe()
+    np.testing.assert_allclose(frame.base_T_cam, arm.observe_camera_pose(), atol=3e-3)
+    arm.reset(contorted)
+    impossible = arm.config.observe_rot_tol
+    try:
+        arm.config.observe_rot_tol = -1.0  # (no pose is within it)
+        with pytest.raises(BackendError, match="did not get back to the observe pose: .* mm and .* deg off"):
+            arm.home()
+    finally:
+        arm.config.observe_rot_tol = impossible
+    arm.reset()
