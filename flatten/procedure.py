@@ -26,6 +26,10 @@ class ProtocolParams:
     max_steps: int = 20
     drag_distance_m: float = 0.08
     flat_threshold: float = FLAT_THRESHOLD
+    # R above this is not a flatter cloth but something else segmented as cloth (the camera
+    # off its observe pose, an object in view): the trial stops as `bad_view`, never "flat".
+    # The study's largest true R was 1.021.
+    max_relative_coverage: float = 1.15
 
     def __post_init__(self) -> None:
         if self.max_steps < 1:
@@ -34,6 +38,8 @@ class ProtocolParams:
             raise ValueError(f"protocol.drag_distance_m must be positive, got {self.drag_distance_m}")
         if not 0 < self.flat_threshold <= 1:
             raise ValueError(f"protocol.flat_threshold must be in (0, 1], got {self.flat_threshold}")
+        if not self.max_relative_coverage > 1:
+            raise ValueError(f"protocol.max_relative_coverage must be > 1, got {self.max_relative_coverage}")
 
 
 @dataclass
@@ -135,6 +141,11 @@ def _run_steps(workcell: Workcell, policy: Policy, protocol: ProtocolParams, loo
     result.relative_coverage.append(relative_coverage(current, full))
     trouble = workcell.health()
     while not trouble:
+        if result.relative_coverage[-1] > protocol.max_relative_coverage:
+            result.stop_reason = (f"bad_view: R = {result.relative_coverage[-1]:.2f} is more than the flat cloth "
+                                  f"could cover (protocol.max_relative_coverage {protocol.max_relative_coverage}); "
+                                  "something else was segmented as cloth")
+            break
         if is_flat(result.relative_coverage[-1], protocol.flat_threshold):
             result.success, result.stop_reason = True, "flat"
             break

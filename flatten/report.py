@@ -19,7 +19,8 @@ Reads every `results.json` under the DIRs and writes, into `out` (default: the f
   (a trial that stopped keeps its last R).
 
 Trials stopped by an unstable simulation, a hardware fault or Ctrl-C (`stop_reason`
-sim_unstable: ..., hardware: ..., interrupted: ...) say nothing
+sim_unstable: ..., hardware: ..., interrupted: ...) or a view that was not of the cloth
+(bad_view: ...) say nothing
 about the method: they are counted as `excluded` and left out of every figure. A file that
 cannot be read, is not a complete trial, or lacks a field is named in a warning and left
 out; the exit code is then 2 (after writing the report from the rest). No results at all:
@@ -89,7 +90,7 @@ class Trial:
 
     @property
     def excluded(self) -> bool:
-        return self.stop_reason.startswith(("sim_unstable", "hardware", "interrupted"))
+        return self.stop_reason.startswith(("sim_unstable", "hardware", "interrupted", "bad_view"))
 
 
 def load_trial(path: Path) -> Trial:

@@ -5,6 +5,7 @@ protocol:
   max_steps: 20
   drag_distance_m: 0.08
   flat_threshold: 0.99
+  max_relative_coverage: 1.15   # R above it: something else in view; stops as bad_view, not flat
 
 # With -m, the paper's study: every operator x 5 trials x every automatic method
 # (names on the command line replace these, e.g. -m method=human operator=alex on a real cell).

@@ -3,3 +3,4 @@ name: quick
 max_steps: 3
 drag_distance_m: 0.08
 flat_threshold: 0.99
+max_relative_coverage: 1.15   # R above it: something else in view; stops as bad_view, not flat
