@@ -95,6 +95,13 @@ class WrinkleMap:
             )
         return tuple(int(i) for i in np.unravel_index(np.argmax(masked), masked.shape))
 
+    def ranked_blocks(self) -> list[tuple[int, int]]:
+        """The on-cloth blocks, most wrinkled first (the first is `most_wrinkled()`)."""
+        self.most_wrinkled()  # (no block on the cloth: NoClothError)
+        rows, cols = np.nonzero(self.on_cloth)
+        order = np.argsort(-self.magnitude[rows, cols], kind="stable")
+        return [(int(rows[i]), int(cols[i])) for i in order]
+
 
 def refine_direction(responses: np.ndarray, thetas: np.ndarray) -> np.ndarray:
     """Orientation between the discrete ones: a Gaussian through the peak and its two

@@ -30,6 +30,11 @@ class ProtocolParams:
     # off its observe pose, an object in view): the trial stops as `bad_view`, never "flat".
     # The study's largest true R was 1.021.
     max_relative_coverage: float = 1.15
+    # A drag the arm refuses (out of reach, off the table): "stop" ends the trial as
+    # `unreachable` (the study's protocol); "next" asks the policy again, with the refused
+    # points in Observation.refused, up to max_refusals times a step.
+    on_unreachable: str = "stop"
+    max_refusals: int = 10
 
     def __post_init__(self) -> None:
         if self.max_steps < 1:
@@ -40,6 +45,10 @@ class ProtocolParams:
             raise ValueError(f"protocol.flat_threshold must be in (0, 1], got {self.flat_threshold}")
         if not self.max_relative_coverage > 1:
             raise ValueError(f"protocol.max_relative_coverage must be > 1, got {self.max_relative_coverage}")
+        if self.on_unreachable not in ("stop", "next"):
+            raise ValueError(f"protocol.on_unreachable must be stop or next, got {self.on_unreachable!r}")
+        if self.max_refusals < 1:
+            raise ValueError(f"protocol.max_refusals must be >= 1, got {self.max_refusals}")
 
 
 @dataclass
@@ -54,6 +63,7 @@ class StepRecord:
     max_normal_force: float
     drag_completed: bool = True
     fallback: str | None = None
+    refused: int = 0  # operation points the arm refused before this one (on_unreachable: next)
 
 
 @dataclass
@@ -153,22 +163,32 @@ def _run_steps(workcell: Workcell, policy: Policy, protocol: ProtocolParams, loo
             result.stop_reason = "max_steps"
             break
         step = result.steps + 1
-        try:  # 4
-            action = policy.act(Observation(rgb=frame.rgb, depth=frame.depth, intrinsics=frame.intrinsics,
-                                            base_T_cam=frame.base_T_cam, mask=mask), policy_rng)
-        except NoClothError as err:
-            result.stop_reason = f"no_cloth: {err}"
-            break
-        except TrialStop as err:  # the policy ends the trial (a person's timeout, a replay run out)
-            result.stop_reason = f"{err.kind}: {err}"
-            break
-        start = pixel_to_base(action.pixel, frame.intrinsics, frame.base_T_cam, workcell.table_z,
-                              depth_at(frame.depth, action.pixel))
-        direction = direction_to_base(action.pixel, action.direction, frame.intrinsics, frame.base_T_cam,
-                                      workcell.table_z)
-        refusal = workcell.arm.press_refusal(start, direction, protocol.drag_distance_m)
-        if refusal:
-            result.stop_reason = f"unreachable: {refusal}"
+        refused: list[tuple[float, float]] = []
+        while True:
+            try:  # 4
+                action = policy.act(Observation(rgb=frame.rgb, depth=frame.depth, intrinsics=frame.intrinsics,
+                                                base_T_cam=frame.base_T_cam, mask=mask, refused=tuple(refused)),
+                                    policy_rng)
+            except NoClothError as err:
+                result.stop_reason = f"no_cloth: {err}"
+                break
+            except TrialStop as err:  # the policy ends the trial (a person's timeout, a replay run out)
+                result.stop_reason = f"{err.kind}: {err}"
+                break
+            start = pixel_to_base(action.pixel, frame.intrinsics, frame.base_T_cam, workcell.table_z,
+                                  depth_at(frame.depth, action.pixel))
+            direction = direction_to_base(action.pixel, action.direction, frame.intrinsics, frame.base_T_cam,
+                                          workcell.table_z)
+            refusal = workcell.arm.press_refusal(start, direction, protocol.drag_distance_m)
+            if not refusal:
+                break
+            if (protocol.on_unreachable == "stop" or action.pixel in refused
+                    or len(refused) + 1 >= protocol.max_refusals):
+                tried = f" (after {len(refused) + 1} operation points)" if refused else ""
+                result.stop_reason = f"unreachable: {refusal}{tried}"
+                break
+            refused.append(action.pixel)
+        if result.stop_reason:
             break
         decided_on = frame
         drag: DragResult = workcell.arm.press_drag(start, direction, protocol.drag_distance_m)  # 5
@@ -184,7 +204,7 @@ def _run_steps(workcell: Workcell, policy: Policy, protocol: ProtocolParams, loo
             start_base=[float(x) for x in start], direction_base=[float(x) for x in direction],
             coverage=current, relative_coverage=result.relative_coverage[-1],
             max_normal_force=float(drag.max_normal_force), drag_completed=bool(drag.completed),
-            fallback=action.info.get("fallback"),
+            fallback=action.info.get("fallback"), refused=len(refused),
         )
         result.actions.append(record)
         observer.on_action(step, decided_on, action, record)

@@ -48,6 +48,21 @@ def test_proposed_is_deterministic_for_a_seed(rng):
     assert a[0] == a[1]
 
 
+def test_proposed_goes_down_its_ranking_past_refused_points(rng):
+    image = render(example_scene(), rng)
+    policy = make_policy("proposed")
+    first = policy.act(Observation(rgb=image.rgb), np.random.default_rng(7))
+    wm = first.info["wrinkle_map"]
+    assert wm.ranked_blocks()[0] == wm.most_wrinkled() == first.info["most_wrinkled"]
+    # refuse every candidate of the most wrinkled block: the next most wrinkled block's turn
+    refused = tuple(policy.act(Observation(rgb=image.rgb), np.random.default_rng(seed)).pixel for seed in range(40))
+    assert len(set(refused)) == len(first.info["candidates"])
+    after = policy.act(Observation(rgb=image.rgb, refused=refused), np.random.default_rng(7))
+    assert after.pixel not in refused and after.info["most_wrinkled"] == wm.ranked_blocks()[1]
+    # nothing refused: exactly the first answer (the same draws from the rng)
+    assert policy.act(Observation(rgb=image.rgb, refused=()), np.random.default_rng(7)) == first
+
+
 def test_proposed_falls_back_when_no_neighbour_is_outward(rng):
     # A thin cloth strip: the most wrinkled block sits at the strip's tip, so no cloth
     # block lies beyond it.

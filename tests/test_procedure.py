@@ -38,3 +38,41 @@ def test_a_view_with_more_than_the_flat_cloth_stops_as_bad_view_never_flat():
 def test_the_bound_must_be_above_one():
     with pytest.raises(ValueError, match="protocol.max_relative_coverage must be > 1"):
         ProtocolParams(max_relative_coverage=0.99)
+
+
+class RefusingArm:
+    """Wraps the synthetic arm: refuses the first `n` drags it is asked about."""
+
+    def __init__(self, arm, n: int) -> None:
+        self.arm, self.left = arm, n
+
+    def press_refusal(self, start, direction, distance):
+        if self.left > 0:
+            self.left -= 1
+            return "the drag's end (0.900, 0.000) m is out of the arm's reach"
+        return None
+
+    def __getattr__(self, name):
+        return getattr(self.arm, name)
+
+
+def refusing_cell(n: int) -> SyntheticWorkcell:
+    cell = SyntheticWorkcell(gain=0.6)
+    cell.arm = RefusingArm(cell.arm, n)
+    return cell
+
+
+def test_a_refused_drag_ends_the_trial_unless_the_protocol_asks_again():
+    stopped = trial(refusing_cell(2), max_steps=10)
+    assert stopped.steps == 0 and stopped.stop_reason == "unreachable: the drag's end (0.900, 0.000) m is out of the arm's reach"
+    again = trial(refusing_cell(2), max_steps=10, on_unreachable="next")
+    assert again.success and [a.refused for a in again.actions][:2] == [2, 0]
+    gave_up = trial(refusing_cell(5), max_steps=10, on_unreachable="next", max_refusals=3)
+    assert gave_up.steps == 0 and gave_up.stop_reason.endswith("(after 3 operation points)")
+
+
+def test_protocol_values_are_checked():
+    with pytest.raises(ValueError, match="protocol.on_unreachable must be stop or next"):
+        ProtocolParams(on_unreachable="retry")
+    with pytest.raises(ValueError, match="protocol.max_refusals must be >= 1"):
+        ProtocolParams(max_refusals=0)

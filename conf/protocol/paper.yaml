@@ -6,6 +6,8 @@ protocol:
   drag_distance_m: 0.08
   flat_threshold: 0.99
   max_relative_coverage: 1.15   # R above it: something else in view; stops as bad_view, not flat
+  on_unreachable: stop          # a drag the arm refuses ends the trial; next: ask the method again
+  max_refusals: 10              # (on_unreachable: next) refused points a step, at most
 
 # With -m, the paper's study: every operator x 5 trials x every automatic method
 # (names on the command line replace these, e.g. -m method=human operator=alex on a real cell).

@@ -15,13 +15,17 @@ from flatten.segmentation import SegmentParams, segment_cloth
 @dataclass(frozen=True)
 class Observation:
     """One top-down view. `mask` (bool H x W) is the cloth segmentation when the caller
-    already has it; policies segment the image themselves otherwise."""
+    already has it; policies segment the image themselves otherwise. `refused`: operation
+    points (u, v) already proposed for this view and refused by the arm (out of reach, off
+    the table), when the protocol asks again (`protocol.on_unreachable: next`); a policy
+    with a ranking of its own goes on down it, a random one simply draws again."""
 
     rgb: np.ndarray
     depth: np.ndarray | None = None
     intrinsics: Any | None = None
     base_T_cam: np.ndarray | None = None
     mask: np.ndarray | None = None
+    refused: tuple[tuple[float, float], ...] = ()
 
     def __post_init__(self) -> None:
         check_rgb(self.rgb)

@@ -35,10 +35,7 @@ class ProposedPolicy:
 
     def act(self, obs: Observation, rng: np.random.Generator) -> Action:
         wm = self._detector(obs.rgb, obs.mask)
-        best = wm.most_wrinkled()
-        candidates, fallback = outward_neighbours(wm, best)
-        if not candidates:
-            candidates, fallback = [best], "no_outward_neighbour"
+        best, candidates, fallback = self._operation_blocks(wm, set(obs.refused))
         chosen = candidates[int(rng.integers(len(candidates)))]
         point = nearest_cloth_pixel(wm.mask, tuple(wm.block_centers[chosen]))
         theta = float(wm.direction[best])
@@ -62,6 +59,28 @@ class ProposedPolicy:
                 "fallback": fallback,
             },
         )
+
+
+    @staticmethod
+    def _operation_blocks(wm: WrinkleMap, refused: set[tuple[float, float]]
+                          ) -> tuple[tuple[int, int], list[tuple[int, int]], str | None]:
+        """The most wrinkled block and its candidate operation blocks. With refused points,
+        the candidates whose point was refused drop out, and a block left with none gives
+        way to the next most wrinkled; when every block is used up, the first answer again
+        (the procedure then stops the trial)."""
+        first = None
+        for block in wm.ranked_blocks() if refused else [wm.most_wrinkled()]:
+            candidates, fallback = outward_neighbours(wm, block)
+            if not candidates:
+                candidates, fallback = [block], "no_outward_neighbour"
+            first = first or (block, candidates, fallback)
+            if refused:
+                candidates = [c for c in candidates
+                              if nearest_cloth_pixel(wm.mask, tuple(wm.block_centers[c])) not in refused]
+            if candidates:
+                return block, candidates, fallback
+        assert first is not None
+        return first
 
 
 def outward_neighbours(
