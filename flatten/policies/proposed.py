@@ -60,7 +60,6 @@ class ProposedPolicy:
             },
         )
 
-
     @staticmethod
     def _operation_blocks(wm: WrinkleMap, refused: set[tuple[float, float]]
                           ) -> tuple[tuple[int, int], list[tuple[int, int]], str | None]:
