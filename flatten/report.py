@@ -270,8 +270,7 @@ def stop_kind(stop_reason: str) -> str:
 def endings_markdown(trials: list[Trial]) -> list[str]:
     methods = sorted({t.method for t in trials})
     kinds = sorted({stop_kind(t.stop_reason) for t in trials}, key=lambda k: (k != "flat", k))
-    lines = ["", "## How the trials ended", "", "Trials per method by the kind of `stop_reason` "
-             "(the excluded ones too).", "",
+    lines = ["", "## How the trials ended", "", "Trials per method by the kind of `stop_reason` (the excluded ones too).", "",
              "| method | " + " | ".join(kinds) + " |", "|---|" + "---:|" * len(kinds)]
     for m in methods:
         counts = [sum(1 for t in trials if t.method == m and stop_kind(t.stop_reason) == k) for k in kinds]
@@ -283,10 +282,10 @@ def paired_markdown(paired: list[dict[str, Any]]) -> list[str]:
     if not paired:
         return []
     lines = ["", "## Paired by task", "",
-             "Each pair of methods over the tasks both ran (the same wrinkled cloth): mean difference a - b "
-             "± half-width of its 95 % interval (Student's t on the paired differences; an interval that "
-             "excludes 0 is a difference the tasks' spread does not explain); fewer steps: on how many tasks "
-             "each needed fewer (counted) steps, the rest tie.", "",
+             ("Each pair of methods over the tasks both ran (the same wrinkled cloth): mean difference a - b "
+              "± half-width of its 95 % interval (Student's t on the paired differences; an interval that "
+              "excludes 0 is a difference the tasks' spread does not explain); fewer steps: on how many tasks "
+              "each needed fewer (counted) steps, the rest tie."), "",
              "| a | b | tasks | steps a - b | final R a - b | a fewer steps | b fewer steps |",
              "|---|---|---:|---:|---:|---:|---:|"]
     for r in paired:
