@@ -182,8 +182,7 @@ def _run_steps(workcell: Workcell, policy: Policy, protocol: ProtocolParams, loo
             refusal = workcell.arm.press_refusal(start, direction, protocol.drag_distance_m)
             if not refusal:
                 break
-            if (protocol.on_unreachable == "stop" or action.pixel in refused
-                    or len(refused) + 1 >= protocol.max_refusals):
+            if protocol.on_unreachable == "stop" or len(refused) + 1 >= protocol.max_refusals:
                 tried = f" (after {len(refused) + 1} operation points)" if refused else ""
                 result.stop_reason = f"unreachable: {refusal}{tried}"
                 break

@@ -129,3 +129,19 @@ def test_action_normalises_and_refuses_a_zero_direction():
 def test_observation_checks_its_image():
     with pytest.raises(ValueError, match="dtype uint8"):
         Observation(rgb=np.zeros((50, 50, 3), np.float64))
+
+
+def test_heuristic_tries_the_corners_not_refused_yet(rng):
+    image = render(SyntheticScene(polygon=SQUARE), rng)
+    policy = make_policy("heuristic")
+    obs = Observation(rgb=image.rgb, mask=image.mask)
+    first = policy.act(obs, np.random.default_rng(3))
+    corners = len(first.info["corners"])
+    refused: list = []
+    for _ in range(corners):
+        action = policy.act(Observation(rgb=image.rgb, mask=image.mask, refused=tuple(refused)), np.random.default_rng(3))
+        assert action.pixel not in refused
+        refused.append(action.pixel)
+    assert len(set(refused)) == corners  # every corner once, then (all refused) any of them again
+    assert policy.act(Observation(rgb=image.rgb, mask=image.mask, refused=tuple(refused)), np.random.default_rng(3)).pixel in refused
+    assert policy.act(obs, np.random.default_rng(3)) == first  # nothing refused: the same draw

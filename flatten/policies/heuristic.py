@@ -52,6 +52,13 @@ class HeuristicPolicy:
         )
         return np.zeros((0, 2)) if found is None else found.reshape(-1, 2).astype(float)
 
+    def _press_point(self, mask: np.ndarray, com: tuple[float, float], corner: np.ndarray,
+                     rng: np.random.Generator) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The press point a little inside `corner`, and the drag direction away from the CoM."""
+        direction = away_from(com, tuple(corner), rng)
+        inset = corner - self.inset_px * np.asarray(direction)
+        return nearest_cloth_pixel(mask, (float(inset[0]), float(inset[1]))), direction
+
     def act(self, obs: Observation, rng: np.random.Generator) -> Action:
         mask = cloth_mask(obs, self.segment)
         com = center_of_mass(mask)
@@ -61,10 +68,11 @@ class HeuristicPolicy:
             vs, us = np.nonzero(mask)
             k = int(np.argmax((us - com[0]) ** 2 + (vs - com[1]) ** 2))
             corners, fallback = np.array([[us[k], vs[k]]], float), "farthest_point"
+        if obs.refused:  # (on_unreachable: next) the corners not refused yet, while there are any
+            fresh = [c for c in corners if self._press_point(mask, com, c, rng)[0] not in obs.refused]
+            corners = np.array(fresh) if fresh else corners
         corner = corners[int(rng.integers(len(corners)))]
-        direction = away_from(com, tuple(corner), rng)
-        inset = corner - self.inset_px * np.asarray(direction)
-        point = nearest_cloth_pixel(mask, (float(inset[0]), float(inset[1])))
+        point, direction = self._press_point(mask, com, corner, rng)
         return Action(
             pixel=point,
             direction=direction,
