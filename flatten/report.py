@@ -297,7 +297,7 @@ def paired_markdown(paired: list[dict[str, Any]]) -> list[str]:
 
 
 def to_markdown(rows: list[dict[str, Any]], trials: list[Trial], bad: list[tuple[Path, str]], cut: float | None,
-                sources: Sequence[Path], paired: list[dict[str, Any]] | None = None) -> str:
+                sources: Sequence[Path], paired: list[dict[str, Any]]) -> str:
     kept = [t for t in trials if not t.excluded]
     lines = ["# Flattening report", ""]
     lines.append(f"{len(trials)} trials from {', '.join(str(s) for s in sources)}"
@@ -327,7 +327,7 @@ def to_markdown(rows: list[dict[str, Any]], trials: list[Trial], bad: list[tuple
             lines.append(f"| {name} | {r['trials']} | {r['easy']} | {r['hard']} | {easy_steps} | {hard_steps} | "
                          f"{all_steps} | {_md(r['steps_std'])} | {success} | {_md(r['final_R_mean'], 3)} |")
     lines += endings_markdown(trials)
-    lines += paired_markdown(paired or [])
+    lines += paired_markdown(paired)
     lines += ["", "![steps](steps_histogram.png)", "", "![coverage](coverage_per_step.png)", ""]
     return "\n".join(lines)
 

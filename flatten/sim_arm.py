@@ -445,7 +445,8 @@ class ImpedanceArm(hal.Arm):
         """Move along a min-jerk path in joint space to `q_goal` (joint impedance), then hold
         the Cartesian target where that leaves the tool."""
         c = self.config
-        q0, dq = self.q(), np.asarray(q_goal, float) - self.q()
+        q0 = self.q()
+        dq = np.asarray(q_goal, float) - q0
         duration = max(float(np.abs(dq).max()) / c.joint_speed, 0.5)
         n = max(1, int(np.ceil(duration / self.dt)))
         stiffness = np.asarray(c.joint_stiffness, float)
