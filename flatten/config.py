@@ -14,8 +14,8 @@ from flatten.cli import UsageError, dataclass_from
 from flatten.cloth import ClothSpec
 from flatten.gabor import GaborParams
 from flatten.operators import CrumpleStyle
-from flatten.procedure import ProtocolParams
 from flatten.segmentation import SegmentParams
+from flatten.trial import ProtocolParams
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 GROUPS = ("backend", "cloth", "method", "operator", "protocol", "perception")

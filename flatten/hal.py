@@ -121,6 +121,10 @@ class Camera(ABC):
     @abstractmethod
     def capture(self) -> Frame: ...
 
+    @abstractmethod
+    def image_size(self) -> tuple[int, int]:
+        """(width, height) of the frames `capture` returns, known without capturing."""
+
 
 class Arm(ABC):
     @abstractmethod

@@ -19,7 +19,7 @@ import numpy as np
 from flatten.hal import Frame
 from flatten.metrics import coverage
 from flatten.policies.base import Action
-from flatten.procedure import StepRecord
+from flatten.trial import StepRecord
 
 
 class ProgressLines:

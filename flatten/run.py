@@ -29,12 +29,13 @@ from flatten.config import CONF_DIR, GROUPS, TrialSpec, check_choice
 from flatten.hal import BackendError, Frame
 from flatten.perception import NoClothError
 from flatten.policies import Action, make_policy, policy_class
-from flatten.procedure import StepRecord, run_trial
+from flatten.procedure import run_trial
 from flatten.progress import ProgressLines
 from flatten.provenance import provenance
 from flatten.record import Observers, RecordConfig, Recorder
 from flatten.record.recorder import Overlays
 from flatten.stage_clock import StageClock
+from flatten.trial import StepRecord
 
 # Keys of the config that do not change a trial's outcome: a finished trial is not redone
 # when only these differ.
@@ -272,7 +273,8 @@ def first_job(overrides: list[str]) -> list[str] | None:
 
 def check_method_backend(method: str, backend: str) -> None:
     """A privileged method (the oracle reads the simulator's cloth mesh) on a real cell."""
-    if getattr(policy_class(method), "needs_simulation", False) and backend not in SIMULATED:
+    cls = policy_class(method)
+    if cls is not None and cls.needs_ground_truth and backend not in SIMULATED:
         raise UsageError(f"method={method} needs a simulator's ground truth; use backend={' or backend='.join(SIMULATED)}")
 
 

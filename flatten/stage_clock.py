@@ -1,7 +1,8 @@
 """Where a trial's wall time goes: exclusive time per stage, by wrapping the methods of one
 trial's own objects (the workcell's camera, arm, controller and cloth, the policy, the
 observers) for as long as the clock is attached. Nothing global is changed except
-`flatten.procedure.segment_cloth`, swapped for a timed copy inside `timing()` and restored.
+`flatten.env.segment_cloth` (the environment's segmentation of each capture), swapped for a
+timed copy inside `timing()` and restored.
 
 Exclusive time: a stage's figure leaves out the stages called inside it (the cloth steps
 that the arm's physics steps call through their hooks count as cloth, not as arm), so the
@@ -103,15 +104,15 @@ class StageClock:
 
     @contextmanager
     def timing(self) -> Iterator[None]:
-        """The procedure's segmentation timed too, while inside."""
-        from flatten import procedure
+        """The environment's segmentation timed too, while inside."""
+        from flatten import env
 
-        original = procedure.segment_cloth
-        procedure.segment_cloth = self.timed(original, "segmentation and policy")
+        original = env.segment_cloth
+        env.segment_cloth = self.timed(original, "segmentation and policy")
         try:
             yield
         finally:
-            procedure.segment_cloth = original
+            env.segment_cloth = original
 
     def table(self, total_s: float) -> list[dict[str, Any]]:
         """One row a stage (seconds, share of the total, calls), "other" what none claims."""

@@ -21,10 +21,10 @@ import numpy as np
 from flatten.cli import UsageError
 from flatten.hal import Frame
 from flatten.method_bench import count_option, split_options
-from flatten.policies import Action, Observation, TrialStop
+from flatten.policies import Action, Observation, PolicyBase, TrialStop
 
 
-class _StopBeforeTheFirstDrag:
+class _StopBeforeTheFirstDrag(PolicyBase):
     name = "wrinkles_only"
 
     def act(self, obs: Observation, rng: np.random.Generator) -> Action:

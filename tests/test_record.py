@@ -177,13 +177,13 @@ def test_every_truncation_reads_up_to_a_finished_step(synthetic, tmp_path):
 
 KILLED_CHILD = textwrap.dedent("""
     import sys, time, numpy as np
-    from flatten.policies import make_policy
+    from flatten.policies import PolicyBase, make_policy
     from flatten.procedure import ProtocolParams, run_trial
     from flatten.record import RecordConfig, Recorder
     from flatten.record.testing import SyntheticWorkcell
     from flatten.segmentation import SegmentParams
 
-    class Stalls:  # decides normally, then hangs in the middle of step 3
+    class Stalls(PolicyBase):  # decides normally, then hangs in the middle of step 3
         name = "stalls"
         def __init__(self):
             self.inner, self.n = make_policy("proposed", segment=SegmentParams()), 0

@@ -319,3 +319,6 @@ class BulletCamera(Camera):
             self.before_capture()
         frame, self.last_segmentation = self.scene.capture()
         return frame
+
+    def image_size(self) -> tuple[int, int]:
+        return self.scene.config.width, self.scene.config.height

@@ -255,6 +255,9 @@ class RealSenseCamera(hal.Camera):
             if not_before_ms is None or not color or color.get_timestamp() >= not_before_ms:
                 return frames
 
+    def image_size(self) -> tuple[int, int]:
+        return self.intrinsics.width, self.intrinsics.height
+
     def capture(self) -> hal.Frame:
         """The next frame of a recording, or the live camera's first frame exposed after
         this call. Its base_T_cam is the identity: the workcell's observe() sets the

@@ -222,6 +222,9 @@ class RehearsalCamera(hal.Camera):
         self.intrinsics = self.camera.intrinsics
         self.table_z = table_z
 
+    def image_size(self) -> tuple[int, int]:
+        return self.intrinsics.width, self.intrinsics.height
+
     def capture(self) -> hal.Frame:
         try:
             frame = self.camera.capture()

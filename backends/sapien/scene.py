@@ -370,3 +370,6 @@ class SapienCamera(Camera):
         if self.before_capture is not None:
             self.before_capture()
         return self.workcell.capture()
+
+    def image_size(self) -> tuple[int, int]:
+        return self.workcell.config.width, self.workcell.config.height

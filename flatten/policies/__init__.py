@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import fields
 from typing import Any
 
-from flatten.policies.base import Action, Observation, Policy, TrialStop
+from flatten.policies.base import Action, Observation, Policy, PolicyBase, Privileged, TrialStop
 from flatten.policies.heuristic import HeuristicPolicy
 from flatten.policies.human import HumanPolicy
 from flatten.policies.learned import LearnedPolicy
@@ -14,7 +14,8 @@ from flatten.policies.proposed import ProposedPolicy
 from flatten.policies.random_point import RandomPolicy
 from flatten.policies.replay import ReplayPolicy
 
-__all__ = ["Action", "Observation", "Policy", "TrialStop", "make_policy", "policy_class", "image_policy_names",
+__all__ = ["Action", "Observation", "Policy", "PolicyBase", "Privileged", "TrialStop", "make_policy", "policy_class",
+           "image_policy_names",
            "policy_fields", "policy_names"]
 
 
@@ -29,9 +30,9 @@ def policy_names() -> list[str]:
 
 
 def image_policy_names() -> list[str]:
-    """The methods that decide from one image alone: those without a `begin_trial` hook (the
-    hook is how the others get what they need: a simulator, a person's browser, a recording)."""
-    return sorted(name for name, cls in _registry().items() if not hasattr(cls, "begin_trial"))
+    """The methods that decide from one image alone (`image_only`; the others need a
+    simulator, a person's browser or a recording)."""
+    return sorted(name for name, cls in _registry().items() if cls.image_only)
 
 
 def policy_class(name: str) -> type | None:

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
@@ -13,12 +14,25 @@ from flatten.segmentation import SegmentParams, segment_cloth
 
 
 @dataclass(frozen=True)
+class Privileged:
+    """What only a simulator knows, handed to a method that declares `needs_ground_truth`
+    (the oracle): the workcell's ground truth (`Workcell.ground_truth()`: the cloth mesh and
+    its flat rest shape), the table's height, and the arm's reach check
+    (`press_refusal(start, direction, distance)`: why a press would be refused, or None)."""
+
+    ground_truth: dict[str, Any]
+    table_z: float
+    press_refusal: Callable[[np.ndarray, np.ndarray, float], str | None]
+
+
+@dataclass(frozen=True)
 class Observation:
     """One top-down view. `mask` (bool H x W) is the cloth segmentation when the caller
     already has it; policies segment the image themselves otherwise. `refused`: operation
     points (u, v) already proposed for this view and refused by the arm (out of reach, off
     the table), when the protocol asks again (`protocol.on_unreachable: next`); a policy
-    with a ranking of its own goes on down it, a random one simply draws again."""
+    with a ranking of its own goes on down it, a random one simply draws again.
+    `privileged`: the simulator's ground truth, only for a method that needs it."""
 
     rgb: np.ndarray
     depth: np.ndarray | None = None
@@ -26,6 +40,7 @@ class Observation:
     base_T_cam: np.ndarray | None = None
     mask: np.ndarray | None = None
     refused: tuple[tuple[float, float], ...] = ()
+    privileged: Privileged | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         check_rgb(self.rgb)
@@ -52,14 +67,38 @@ class Action:
 
 
 class Policy(Protocol):
-    """`act` is all a policy must have. A policy that needs more than the image may also
-    define `begin_trial(workcell)` (called once, before step 1: a privileged oracle keeps
-    the simulator's ground truth, a person's web page starts) and `end_trial()` (called
-    when the trial ends, however it ends)."""
+    """What the procedure uses of a method (PolicyBase declares all but `act`)."""
 
     name: str
+    image_only: ClassVar[bool]
+    needs_ground_truth: ClassVar[bool]
+
+    def begin_trial(self, workcell: Any) -> None: ...
 
     def act(self, obs: Observation, rng: np.random.Generator) -> Action: ...
+
+    def end_trial(self) -> None: ...
+
+
+class PolicyBase:
+    """The methods' base: `act` is theirs; the hooks do nothing unless a method needs them.
+
+    - `begin_trial(workcell)`: once, before step 1 (a person's web page starts, a replay
+      rewinds); `end_trial()`: when the trial ends, however it ends.
+    - `image_only`: it decides from one image alone (so `flatten.perceive` can run it on a
+      photograph); false for a method that needs a person, a recording or the simulator.
+    - `needs_ground_truth`: it reads `Observation.privileged` (a simulator's cloth mesh), so
+      it runs only on simulated backends.
+    """
+
+    image_only: ClassVar[bool] = True
+    needs_ground_truth: ClassVar[bool] = False
+
+    def begin_trial(self, workcell: Any) -> None:
+        pass
+
+    def end_trial(self) -> None:
+        pass
 
 
 class TrialStop(Exception):

@@ -9,12 +9,12 @@ import cv2
 import numpy as np
 
 from flatten.perception import center_of_mass
-from flatten.policies.base import Action, Observation, away_from, cloth_mask, nearest_cloth_pixel
+from flatten.policies.base import Action, Observation, PolicyBase, away_from, cloth_mask, nearest_cloth_pixel
 from flatten.segmentation import SegmentParams
 
 
 @dataclass
-class HeuristicPolicy:
+class HeuristicPolicy(PolicyBase):
     """max_corners, quality, min_distance_px, window_px: cv2.goodFeaturesToTrack's settings
     (a window of ~15 px ignores the staircase of a rasterised straight edge).
     inset_px: how far towards the centre of mass the press goes from the corner, so the

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 from urllib.parse import parse_qs, urlsplit
 
 import cv2
@@ -35,7 +35,7 @@ import numpy as np
 from flatten.cli import UsageError
 from flatten.gabor import GaborParams
 from flatten.perception import NoClothError, WrinkleDetector
-from flatten.policies.base import Action, Observation, TrialStop
+from flatten.policies.base import Action, Observation, PolicyBase, TrialStop
 from flatten.segmentation import SegmentParams
 
 PAGE = Path(__file__).with_name("human_page.html")
@@ -246,7 +246,7 @@ class _Handler(BaseHTTPRequestHandler):
 
 
 @dataclass
-class HumanPolicy:
+class HumanPolicy(PolicyBase):
     """host, port: where the page is served (port 0: a free one); allow_remote: needed to
     bind anything but a loopback address (the token is then all that guards the robot).
     timeout_s: how long a step waits for the operator before the trial ends."""
@@ -258,6 +258,7 @@ class HumanPolicy:
     gabor: GaborParams = field(default_factory=GaborParams)
     segment: SegmentParams = field(default_factory=SegmentParams)
     name: str = "human"
+    image_only: ClassVar[bool] = False  # a person decides
 
     def __post_init__(self) -> None:
         if not isinstance(self.host, str) or not self.host:

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from flatten.perception import center_of_mass
-from flatten.policies.base import Action, Observation, cloth_mask, nearest_cloth_pixel
+from flatten.policies.base import Action, Observation, PolicyBase, cloth_mask, nearest_cloth_pixel
 from flatten.segmentation import SegmentParams
 
 CANDIDATES = 256  # how far down its ranking the policy goes past refused points
@@ -29,7 +29,7 @@ REFUSED_RADIUS_CELLS = 3.0
 
 
 @dataclass
-class LearnedPolicy:
+class LearnedPolicy(PolicyBase):
     checkpoint: str = ""
     threads: int = 1  # PyTorch's CPU threads (a sweep runs one job per core)
     segment: SegmentParams = field(default_factory=SegmentParams)

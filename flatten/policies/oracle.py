@@ -12,14 +12,14 @@ learning, and an upper reference in reports.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import ClassVar
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from flatten.cli import UsageError
 from flatten.geometry import depth_at, invert, pixel_to_base, transform
-from flatten.policies.base import Action, Observation, TrialStop
+from flatten.policies.base import Action, Observation, PolicyBase, TrialStop
 from flatten.segmentation import SegmentParams
 
 #: a vertex lower than a neighbour within COVER_RADIUS_M by more than this lies under a layer
@@ -103,7 +103,7 @@ def plan_drags(vertices: np.ndarray, rest: np.ndarray, drag_m: float, influence_
 
 
 @dataclass
-class OraclePolicy:
+class OraclePolicy(PolicyBase):
     segment: SegmentParams = field(default_factory=SegmentParams)  # unused: the oracle needs no image
     drag_distance_m: float = 0.08  # the protocol's drag (set from protocol.drag_distance_m)
     influence_radius_m: float = 0.04  # the patch a drag is assumed to move rigidly
@@ -112,8 +112,8 @@ class OraclePolicy:
     recentre: float = 0.5  # 0: flatten wherever the cloth lies; 1: also bring it back home
     tries: int = 20  # best candidates checked against the arm's reach before giving up
     name: str = "oracle"
-    needs_simulation: ClassVar[bool] = True
-    _workcell: Any = field(default=None, init=False, repr=False)
+    image_only: ClassVar[bool] = False
+    needs_ground_truth: ClassVar[bool] = True
 
     def __post_init__(self) -> None:
         for key in ("drag_distance_m", "influence_radius_m"):
@@ -127,26 +127,20 @@ class OraclePolicy:
             if not isinstance(getattr(self, key), int) or getattr(self, key) < 1:
                 raise ValueError(f"method.params.{key} must be an integer >= 1, got {getattr(self, key)!r}")
 
-    def begin_trial(self, workcell: Any) -> None:
-        truth = workcell.ground_truth()
-        if not truth or "rest_vertices" not in truth:
-            raise UsageError(f"method=oracle reads the simulator's cloth mesh; backend {workcell.name!r} has none "
-                             "(use backend=sapien or backend=pybullet)")
-        self._workcell = workcell
-
-    def end_trial(self) -> None:
-        self._workcell = None
-
     def act(self, obs: Observation, rng: np.random.Generator) -> Action:
-        if self._workcell is None:
-            raise RuntimeError("OraclePolicy.act before begin_trial(workcell): it needs the simulator")
+        known = obs.privileged
+        if known is None:
+            raise RuntimeError("the oracle needs Observation.privileged (the procedure hands it to a method that "
+                               "declares needs_ground_truth)")
+        truth = known.ground_truth
+        if not truth or "rest_vertices" not in truth:
+            raise UsageError("method=oracle reads the simulator's cloth mesh and this workcell has none "
+                             "(use backend=sapien or backend=pybullet)")
         if obs.intrinsics is None or obs.base_T_cam is None:
             raise ValueError("the oracle needs the frame's intrinsics and camera pose to aim in the image")
-        truth = self._workcell.ground_truth()
         plans = plan_drags(np.asarray(truth["vertices"], float), np.asarray(truth["rest_vertices"], float),
                            self.drag_distance_m, self.influence_radius_m, self.min_error_m, self.candidates,
                            self.recentre, rng)
-        arm = self._workcell.arm
         h, w = obs.rgb.shape[:2]
         cam_T_base = invert(obs.base_T_cam)
         for plan in plans[: self.tries]:
@@ -156,9 +150,8 @@ class OraclePolicy:
             if not (0 <= u < w and 0 <= v < h):
                 continue  # out of view: the procedure could not map it back
             # the press the procedure will make of this pixel (it maps it back through the depth)
-            start = pixel_to_base((u, v), obs.intrinsics, obs.base_T_cam, self._workcell.table_z,
-                                  depth_at(obs.depth, (u, v)))
-            if arm.press_refusal(start, plan.direction, self.drag_distance_m):
+            start = pixel_to_base((u, v), obs.intrinsics, obs.base_T_cam, known.table_z, depth_at(obs.depth, (u, v)))
+            if known.press_refusal(start, plan.direction, self.drag_distance_m):
                 continue
             return Action(pixel=(u, v), direction=tuple(tip - pixels[0]),
                           info={"source": "oracle", "expected_gain_m": plan.gain, "target_base": plan.point.tolist()})

@@ -9,14 +9,14 @@ import numpy as np
 
 from flatten.gabor import GaborParams
 from flatten.perception import WrinkleDetector, WrinkleMap
-from flatten.policies.base import Action, Observation, nearest_cloth_pixel
+from flatten.policies.base import Action, Observation, PolicyBase, nearest_cloth_pixel
 from flatten.segmentation import SegmentParams
 
 NEIGHBOURS = [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if (dr, dc) != (0, 0)]
 
 
 @dataclass
-class ProposedPolicy:
+class ProposedPolicy(PolicyBase):
     """Fallbacks, in `Action.info["fallback"]`:
     - "at_com": the most wrinkled block sits on the centre of mass, so no side is outward;
       every neighbouring cloth block is a candidate.

@@ -7,12 +7,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flatten.perception import center_of_mass
-from flatten.policies.base import Action, Observation, away_from, cloth_mask
+from flatten.policies.base import Action, Observation, PolicyBase, away_from, cloth_mask
 from flatten.segmentation import SegmentParams
 
 
 @dataclass
-class RandomPolicy:
+class RandomPolicy(PolicyBase):
     segment: SegmentParams = field(default_factory=SegmentParams)
     name: str = "random"
 

@@ -13,11 +13,11 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
-from flatten.policies.base import Action, Observation, TrialStop
+from flatten.policies.base import Action, Observation, PolicyBase, TrialStop
 from flatten.segmentation import SegmentParams
 
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
@@ -32,11 +32,12 @@ class SourceError(ValueError):
 
 
 @dataclass
-class ReplayPolicy:
+class ReplayPolicy(PolicyBase):
     source: str = ""
     episode: int = 0
     segment: SegmentParams = field(default_factory=SegmentParams)
     name: str = "replay"
+    image_only: ClassVar[bool] = False  # a recording decides
 
     def __post_init__(self) -> None:
         if not isinstance(self.episode, int) or isinstance(self.episode, bool) or self.episode < 0:

@@ -26,8 +26,8 @@ from flatten.hal import Frame, Workcell
 from flatten.metrics import coverage as coverage_of
 from flatten.overlay import draw_overlay
 from flatten.policies import Action
-from flatten.procedure import StepRecord
 from flatten.record.config import RecordConfig
+from flatten.trial import StepRecord
 
 
 @dataclass

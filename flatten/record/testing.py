@@ -40,6 +40,9 @@ class SyntheticCamera(Camera):
         s = state.size
         self.intrinsics = Intrinsics(s, s, fx=1.1 * s, fy=1.1 * s, cx=(s - 1) / 2, cy=(s - 1) / 2)
 
+    def image_size(self) -> tuple[int, int]:
+        return self.intrinsics.width, self.intrinsics.height
+
     def capture(self) -> Frame:
         st = self.state
         s = st.size
@@ -87,6 +90,7 @@ class SyntheticWorkcell(Workcell):
 
     def __init__(self, size: int = 240, seed: int = 0, gain: float = 0.45, wrinkled_scale: float = 0.8,
                  mesh: bool = True, mesh_n: int = 6) -> None:
+        self.seed = seed
         self.state = SyntheticState(size=size, rng=np.random.default_rng(seed))
         self.gain, self.wrinkled_scale, self.mesh, self.mesh_n = gain, wrinkled_scale, mesh, mesh_n
         arm = SyntheticArm(on_drag=self.drag_done)
@@ -96,7 +100,10 @@ class SyntheticWorkcell(Workcell):
                          table_z=0.0, name="synthetic")
 
     def make_flat(self) -> None:
+        # a fresh start of the world, the camera's noise included: a trial depends only on the
+        # workcell's seed and the wrinkling's generator (FlattenEnv.reset(seed) is repeatable)
         self.state.scale, self.state.wrinkle = 1.0, 0.0
+        self.state.rng = np.random.default_rng(self.seed)
 
     def make_wrinkles(self, rng: np.random.Generator) -> None:
         self.state.scale = self.wrinkled_scale * float(rng.uniform(0.95, 1.05))

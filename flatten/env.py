@@ -1,0 +1,257 @@
+"""The paper's trial as a Gymnasium environment, on any workcell.
+
+`reset` is the protocol's steps 1-3 (lay the cloth flat, capture it for its coverage C,
+wrinkle it, capture); `step(action)` is steps 5-6 (press, drag, return to the observe pose,
+capture) for the operation point and direction the caller chose in step 4; the episode ends
+as step 7 says (R = F / C above the flat threshold, or max_steps drags). The procedure
+(flatten/procedure.py) is a loop over this environment with one of the framework's methods;
+a learning agent can drive it the same way:
+
+    import gymnasium, flatten.env
+    env = gymnasium.make("flatten/Flatten-v0", backend="sapien", overrides=["operator=gentle"])
+    obs, info = env.reset(seed=0)
+    obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+
+Observation: the camera's image ("rgb", H x W x 3 uint8) and the cloth's segmentation
+("mask", H x W uint8, 1 on the cloth). Action: (u, v, angle), press at pixel (u, v) and drag
+`protocol.drag_distance_m` along the image direction (cos angle, sin angle) (u right, v
+down), or a `flatten.policies.Action`. Reward: the change in R the drag made. `info` holds
+the frame's depth, intrinsics and camera pose (what maps a pixel onto the table), the mask as
+booleans, R, the
+coverages, the steps done, the operation points the arm refused this step, and, once the
+episode is over, `stop_reason` and `success` as `flatten.run` records them.
+
+A drag the arm refuses (out of reach, off the table) moves nothing: the step returns the
+same observation with reward 0 and the refusal in `info["refusal"]`, so the caller can choose
+again (`protocol.on_unreachable: next`, up to `max_refusals` points a step); with
+`on_unreachable: stop`, or past max_refusals, the episode ends as `unreachable`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+from flatten.geometry import depth_at, direction_to_base, pixel_to_base
+from flatten.hal import DragResult, Frame, Workcell
+from flatten.metrics import coverage, is_flat, relative_coverage
+from flatten.perception import NoClothError
+from flatten.policies.base import Action, Observation, Privileged
+from flatten.segmentation import SegmentParams, segment_cloth
+from flatten.trial import NoObserver, ProtocolParams, StepRecord, TrialObserver
+
+ENV_ID = "flatten/Flatten-v0"
+
+
+class FlattenEnv(gymnasium.Env):
+    """One workcell's trials, an episode each (see the module's docstring). The workcell
+    stays the caller's unless `owns_workcell` (then `close()` closes it too). `privileged`
+    adds `info["privileged"]`, the simulator's ground truth and the arm's reach check, for a
+    method that declares `needs_ground_truth` (the oracle)."""
+
+    metadata = {"render_modes": ["rgb_array"]}
+
+    def __init__(self, workcell: Workcell, protocol: ProtocolParams | None = None,
+                 segment: SegmentParams | None = None, observer: TrialObserver | None = None,
+                 owns_workcell: bool = False, render_mode: str | None = None, privileged: bool = False) -> None:
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.workcell = workcell
+        self.protocol = protocol or ProtocolParams()
+        self.segment = segment or SegmentParams()
+        self.observer = observer or NoObserver()
+        self.owns_workcell = owns_workcell
+        self.privileged = privileged
+        self.render_mode = render_mode
+        width, height = workcell.camera.image_size()
+        self.observation_space = spaces.Dict({
+            "rgb": spaces.Box(0, 255, (height, width, 3), np.uint8),
+            "mask": spaces.Box(0, 1, (height, width), np.uint8),
+        })
+        self.action_space = spaces.Box(np.array([0.0, 0.0, -math.pi], np.float32),
+                                       np.array([width - 1, height - 1, math.pi], np.float32), dtype=np.float32)
+        self._frame: Frame | None = None
+        self._mask: np.ndarray | None = None
+        self.full_coverage = 0.0
+        self.coverages: list[float] = []  # after wrinkling, then after each drag
+        self.relative_coverages: list[float] = []
+        self.steps = 0
+        self.refused: list[tuple[float, float]] = []  # this step's refused operation points
+        self.stop_reason = ""  # "" while the episode runs
+        self.success = False
+
+    # --- the protocol's steps -----------------------------------------------------------
+    def _look(self, step: int, stage: str) -> float:
+        frame = self.workcell.observe()
+        mask = segment_cloth(frame.rgb, self.segment)
+        self.observer.on_frame(step, stage, frame, mask)
+        self._frame, self._mask = frame, mask
+        return coverage(mask)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict, dict]:
+        """Steps 1-3. The wrinkling draws from `options["rng"]` (a np.random.Generator, as the
+        procedure hands its trial's stream) or else from the generator `seed` gives."""
+        super().reset(seed=seed)
+        rng = (options or {}).get("rng", self.np_random)
+        if not isinstance(rng, np.random.Generator):
+            raise ValueError(f"options['rng'] must be a numpy.random.Generator, got {type(rng).__name__}")
+        self.coverages, self.relative_coverages, self.refused = [], [], []
+        self.steps, self.stop_reason, self.success = 0, "", False
+        self.workcell.make_flat()  # 1
+        self.full_coverage = self._look(0, "flat")  # 2
+        if self.full_coverage <= 0:
+            raise NoClothError("the flat cloth is not in view (coverage 0); check the camera and segmentation")
+        self.workcell.make_wrinkles(rng)  # 3
+        self._record_coverage(self._look(0, "wrinkled"))
+        self._judge(self.workcell.health())
+        return self._observation(), self._info()
+
+    def step(self, action: Action | np.ndarray | Any) -> tuple[dict, float, bool, bool, dict]:
+        """Steps 5-6 for the operation point and direction of `action` (step 4's choice)."""
+        if self.stop_reason:  # over (also when reset's capture was already flat): nothing moves
+            return self._observation(), 0.0, *self._ended(), self._info()
+        if self._frame is None:
+            raise RuntimeError("FlattenEnv.step before reset()")
+        action = action if isinstance(action, Action) else action_from_array(action)
+        frame, arm = self._frame, self.workcell.arm
+        start = pixel_to_base(action.pixel, frame.intrinsics, frame.base_T_cam, self.workcell.table_z,
+                              depth_at(frame.depth, action.pixel))
+        direction = direction_to_base(action.pixel, action.direction, frame.intrinsics, frame.base_T_cam,
+                                      self.workcell.table_z)
+        refusal = arm.press_refusal(start, direction, self.protocol.drag_distance_m)
+        if refusal:
+            if self.protocol.on_unreachable == "stop" or len(self.refused) + 1 >= self.protocol.max_refusals:
+                tried = f" (after {len(self.refused) + 1} operation points)" if self.refused else ""
+                self.stop_reason = f"unreachable: {refusal}{tried}"
+                self._settle_success()
+                return self._observation(), 0.0, *self._ended(), self._info(refusal)
+            self.refused.append(action.pixel)
+            return self._observation(), 0.0, False, False, self._info(refusal)
+        before = self.relative_coverages[-1]
+        drag: DragResult = arm.press_drag(start, direction, self.protocol.drag_distance_m)  # 5
+        trouble = self.workcell.health()
+        if trouble:  # the drag broke the simulation: no capture of what is left
+            self._judge(trouble)
+            return self._observation(), 0.0, *self._ended(), self._info()
+        self._record_coverage(self._look(self.steps + 1, "after_drag"))  # 6
+        self.steps += 1
+        record = StepRecord(
+            step=self.steps, pixel=list(action.pixel), direction_px=list(action.direction),
+            start_base=[float(x) for x in start], direction_base=[float(x) for x in direction],
+            coverage=self.coverages[-1], relative_coverage=self.relative_coverages[-1],
+            max_normal_force=float(drag.max_normal_force), drag_completed=bool(drag.completed),
+            fallback=action.info.get("fallback"), refused=len(self.refused),
+        )
+        self.refused = []
+        self.observer.on_action(self.steps, frame, action, record)
+        self._judge(self.workcell.health())  # 7
+        return (self._observation(), self.relative_coverages[-1] - before, *self._ended(),
+                self._info() | {"record": record})
+
+    def _record_coverage(self, current: float) -> None:
+        self.coverages.append(current)
+        self.relative_coverages.append(relative_coverage(current, self.full_coverage))
+
+    def _judge(self, trouble: str | None) -> None:
+        """Step 7: whether the episode is over after a capture, in the protocol's order."""
+        p, r = self.protocol, self.relative_coverages[-1] if self.relative_coverages else 0.0
+        if trouble:
+            self.stop_reason = f"{self.workcell.trouble_kind}: {trouble}"
+            return
+        if r > p.max_relative_coverage:
+            self.stop_reason = (f"bad_view: R = {r:.2f} is more than the flat cloth could cover "
+                                f"(protocol.max_relative_coverage {p.max_relative_coverage}); "
+                                "something else was segmented as cloth")
+        elif p.stop_at_flat and is_flat(r, p.flat_threshold):
+            self.success, self.stop_reason = True, "flat"
+        elif self.steps >= p.max_steps:
+            self.stop_reason = "max_steps"
+        self._settle_success()
+
+    def _settle_success(self) -> None:
+        """A fixed-horizon episode (stop_at_flat false) succeeds when its last R is flat,
+        however it ended, unless the view was bad or the workcell in trouble."""
+        if self.stop_reason and not self.protocol.stop_at_flat and not self.stop_reason.startswith("bad_view"):
+            self.success = is_flat(self.relative_coverages[-1], self.protocol.flat_threshold)
+
+    def _ended(self) -> tuple[bool, bool]:
+        """(terminated, truncated): a max_steps end is the horizon, every other end the task's."""
+        if not self.stop_reason:
+            return False, False
+        return self.stop_reason != "max_steps", self.stop_reason == "max_steps"
+
+    # --- what the caller gets -----------------------------------------------------------
+    def _observation(self) -> dict[str, np.ndarray]:
+        assert self._frame is not None and self._mask is not None
+        return {"rgb": self._frame.rgb, "mask": self._mask.astype(np.uint8)}
+
+    def _info(self, refusal: str | None = None) -> dict[str, Any]:
+        frame = self._frame
+        assert frame is not None
+        info: dict[str, Any] = {
+            "depth": frame.depth, "intrinsics": frame.intrinsics, "base_T_cam": frame.base_T_cam,
+            "mask": self._mask, "R": self.relative_coverages[-1],
+            "coverage": self.coverages[-1], "full_coverage": self.full_coverage, "steps": self.steps,
+            "refused": tuple(self.refused), "refusal": refusal,
+        }
+        if self.stop_reason:
+            info |= {"stop_reason": self.stop_reason, "success": self.success}
+        if self.privileged:
+            cell = self.workcell
+            info["privileged"] = Privileged(cell.ground_truth() or {}, cell.table_z, cell.arm.press_refusal)
+        return info
+
+    def render(self) -> np.ndarray | None:
+        return None if self._frame is None else self._frame.rgb
+
+    def close(self) -> None:
+        if self.owns_workcell:
+            self.workcell.close()
+
+
+def action_from_array(action: Any) -> Action:
+    """(u, v, angle) -> an Action pressing at (u, v) and dragging along (cos, sin) of angle."""
+    a = np.asarray(action, dtype=float).reshape(-1)
+    if a.shape != (3,) or not np.isfinite(a).all():
+        raise ValueError(f"a FlattenEnv action is (u, v, angle) with finite numbers, got {action!r}")
+    return Action(pixel=(a[0], a[1]), direction=(math.cos(a[2]), math.sin(a[2])), info={"source": "array"})
+
+
+def make_env(backend: str = "sapien", overrides: list[str] | tuple[str, ...] = (),
+             render_mode: str | None = None) -> FlattenEnv:
+    """The environment of `python -m flatten.run backend=BACKEND OVERRIDES...`: the same
+    config (conf/, with its checks: a bad key or value is one UsageError line), the
+    workcell it builds (and owns) and the hand-eye calibration it uses."""
+    from hydra import compose, initialize_config_dir
+
+    from backends.registry import make_workcell
+    from flatten.config import CONF_DIR, TrialSpec
+    from flatten.run import prevalidate
+
+    argv = [f"backend={backend}", *overrides]
+    prevalidate(argv)
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("config", overrides=argv)
+    spec = TrialSpec.from_config(cfg)
+    cell = make_workcell(spec.backend, spec.backend_config, spec.operator, spec.cloth)
+    measured = spec.tool_T_cam()
+    if measured is not None:
+        cell.tool_T_cam = measured
+    return FlattenEnv(cell, spec.protocol, spec.segment, owns_workcell=True, render_mode=render_mode)
+
+
+def observation_for_policy(obs: dict[str, np.ndarray], info: dict[str, Any]) -> Observation:
+    """The framework's `Observation` of a step (what `Policy.act` takes)."""
+    return Observation(rgb=obs["rgb"], depth=info["depth"], intrinsics=info["intrinsics"],
+                       base_T_cam=info["base_T_cam"], mask=info["mask"], refused=info["refused"],
+                       privileged=info.get("privileged"))
+
+
+if ENV_ID not in gymnasium.registry:  # (importing this module twice, e.g. by a test's reload)
+    gymnasium.register(id=ENV_ID, entry_point="flatten.env:make_env")
+
+__all__ = ["ENV_ID", "FlattenEnv", "action_from_array", "make_env", "observation_for_policy"]

@@ -1,0 +1,100 @@
+"""What a trial is, apart from how it runs: the protocol's parameters, the record of one
+step, the trial's result, and the observers that watch it (the recorder, the step strip, the
+progress lines). The environment (flatten/env.py), the procedure and the sinks all import
+these from here, so none of them imports another to get them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from flatten.hal import Frame
+from flatten.metrics import FLAT_THRESHOLD
+from flatten.policies.base import Action
+
+
+@dataclass(frozen=True)
+class ProtocolParams:
+    max_steps: int = 20
+    drag_distance_m: float = 0.08
+    flat_threshold: float = FLAT_THRESHOLD
+    # R above this is not a flatter cloth but something else segmented as cloth (the camera
+    # off its observe pose, an object in view): the trial stops as `bad_view`, never "flat".
+    # The study's largest true R was 1.021.
+    max_relative_coverage: float = 1.15
+    # A drag the arm refuses (out of reach, off the table): "next" asks the policy again, with
+    # the refused points in Observation.refused, up to max_refusals times a step (a method that
+    # knows the arm's reach: the towel slides, and a 20-drag trial can take it to the reach's
+    # edge); "stop" ends the trial as `unreachable` (the first studies' protocol).
+    on_unreachable: str = "next"
+    max_refusals: int = 10
+    # False: a fixed horizon, every trial makes all max_steps drags whatever R is (data
+    # collection, "drag the flat cloth once" checks); `success` is then whether the final R is
+    # above flat_threshold (never for a bad view or a workcell in trouble), stop_reason max_steps.
+    stop_at_flat: bool = True
+
+    def __post_init__(self) -> None:
+        if self.max_steps < 1:
+            raise ValueError(f"protocol.max_steps must be >= 1, got {self.max_steps}")
+        if not self.drag_distance_m > 0:
+            raise ValueError(f"protocol.drag_distance_m must be positive, got {self.drag_distance_m}")
+        if not 0 < self.flat_threshold <= 1:
+            raise ValueError(f"protocol.flat_threshold must be in (0, 1], got {self.flat_threshold}")
+        if not self.max_relative_coverage > 1:
+            raise ValueError(f"protocol.max_relative_coverage must be > 1, got {self.max_relative_coverage}")
+        if self.on_unreachable not in ("stop", "next"):
+            raise ValueError(f"protocol.on_unreachable must be stop or next, got {self.on_unreachable!r}")
+        if self.max_refusals < 1:
+            raise ValueError(f"protocol.max_refusals must be >= 1, got {self.max_refusals}")
+        if not isinstance(self.stop_at_flat, bool):
+            raise ValueError(f"protocol.stop_at_flat must be true or false, got {self.stop_at_flat!r}")
+
+
+@dataclass
+class StepRecord:
+    step: int
+    pixel: list[float]
+    direction_px: list[float]
+    start_base: list[float]
+    direction_base: list[float]
+    coverage: float
+    relative_coverage: float
+    max_normal_force: float
+    drag_completed: bool = True
+    fallback: str | None = None
+    refused: int = 0  # operation points the arm refused before this one (on_unreachable: next)
+
+
+@dataclass
+class TrialResult:
+    full_coverage: float
+    initial_coverage: float
+    coverage: list[float]  # step 0 (after wrinkling) first
+    relative_coverage: list[float]
+    steps: int
+    success: bool
+    stop_reason: str
+    wall_time_s: float
+    actions: list[StepRecord] = field(default_factory=list)
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+class TrialObserver(Protocol):
+    """Receives everything the procedure sees and does (recorders, the step strip)."""
+
+    def on_frame(self, step: int, stage: str, frame: Frame, mask: np.ndarray) -> None: ...
+
+    def on_action(self, step: int, decided_on: Frame, action: Action, record: StepRecord) -> None: ...
+
+
+class NoObserver:
+    def on_frame(self, step: int, stage: str, frame: Frame, mask: np.ndarray) -> None:
+        pass
+
+    def on_action(self, step: int, decided_on: Frame, action: Action, record: StepRecord) -> None:
+        pass

@@ -1,0 +1,188 @@
+"""flatten.env.FlattenEnv: the trial as a Gymnasium environment (the procedure loops over it)."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from flatten.env import ENV_ID, FlattenEnv, action_from_array
+from flatten.hal import DragResult
+from flatten.procedure import ProtocolParams, run_trial
+from flatten.record.testing import SyntheticWorkcell
+from flatten.segmentation import SegmentParams
+
+
+def synthetic_env(**protocol) -> FlattenEnv:
+    return FlattenEnv(SyntheticWorkcell(gain=0.6), ProtocolParams(**protocol), SegmentParams())
+
+
+def on_cloth(info) -> np.ndarray:
+    """(u, v, angle) at the cloth's centroid, dragging along +u."""
+    vs, us = np.nonzero(info["mask"])
+    return np.array([us.mean(), vs.mean(), 0.0], np.float32)
+
+
+def test_gymnasiums_checker_passes_on_the_synthetic_workcell():
+    env = synthetic_env(max_steps=3)
+    check_env(env, skip_render_check=False)  # spaces, reset(seed) determinism, step's returns
+
+
+def test_a_drag_is_rewarded_by_the_change_in_R_and_the_horizon_truncates():
+    env = synthetic_env(max_steps=2, stop_at_flat=False)
+    obs, info = env.reset(seed=3)
+    assert env.observation_space.contains(obs)
+    r0 = info["R"]
+    assert r0 < 0.99 and "stop_reason" not in info
+    obs, reward, terminated, truncated, info = env.step(on_cloth(info))
+    # the synthetic cloth gets back 60 % of its missing coverage a drag
+    assert reward == pytest.approx(info["R"] - r0) and reward > 0.05
+    assert (terminated, truncated, info["steps"]) == (False, False, 1)
+    assert info["record"].step == 1 and info["record"].relative_coverage == info["R"]
+    obs, reward, terminated, truncated, info = env.step(on_cloth(info))
+    assert (terminated, truncated) == (False, True)  # the horizon, not the task, ended it
+    assert info["stop_reason"] == "max_steps" and info["steps"] == 2
+    # an episode that is over moves nothing
+    pose = env.workcell.arm.tool_pose()
+    _, reward, _, truncated, after = env.step(on_cloth(info))
+    assert reward == 0.0 and truncated and after["steps"] == 2
+    np.testing.assert_array_equal(env.workcell.arm.tool_pose(), pose)
+
+
+def test_reaching_flat_terminates_with_success():
+    env = synthetic_env(max_steps=20, flat_threshold=0.9)
+    _, info = env.reset(seed=0)
+    terminated = False
+    while not terminated:
+        _, _, terminated, truncated, info = env.step(on_cloth(info))
+        assert not truncated
+    assert info["stop_reason"] == "flat" and info["success"] and info["R"] > 0.9
+
+
+class _RefusingArm:
+    """Refuses every press left of u_min in the base frame's y (the synthetic image's u runs along -y)."""
+
+    def __init__(self, arm, limit_y: float) -> None:
+        self._arm, self.limit_y, self.drags = arm, limit_y, 0
+
+    def press_refusal(self, start, direction, distance):
+        return "out of reach" if start[1] > self.limit_y else None
+
+    def press_drag(self, start, direction, distance) -> DragResult:
+        self.drags += 1
+        return self._arm.press_drag(start, direction, distance)
+
+    def __getattr__(self, name):
+        return getattr(self._arm, name)
+
+
+@pytest.mark.parametrize("on_unreachable", ["next", "stop"])
+def test_a_refused_drag_moves_nothing_and_the_protocol_decides_what_follows(on_unreachable):
+    cell = SyntheticWorkcell(gain=0.6)
+    arm = _RefusingArm(cell.arm, limit_y=0.0)
+    cell.arm = arm
+    env = FlattenEnv(cell, ProtocolParams(max_steps=3, on_unreachable=on_unreachable, max_refusals=3), SegmentParams())
+    obs, info = env.reset(seed=1)
+    left = np.array([5.0, 120.0, 0.0], np.float32)  # u small: base y large, refused
+    obs2, reward, terminated, truncated, info2 = env.step(left)
+    assert arm.drags == 0 and reward == 0.0 and info2["refusal"] == "out of reach"
+    np.testing.assert_array_equal(obs2["rgb"], obs["rgb"])
+    if on_unreachable == "stop":
+        assert terminated and info2["stop_reason"] == "unreachable: out of reach"
+        return
+    assert not (terminated or truncated) and info2["refused"] == ((5.0, 120.0),)
+    env.step(left)
+    _, _, terminated, _, info3 = env.step(left)  # the third refusal of the step is the last allowed
+    assert terminated and info3["stop_reason"] == "unreachable: out of reach (after 3 operation points)"
+
+
+def test_actions_are_pixels_and_an_angle_in_the_image():
+    a = action_from_array([10.0, 20.0, math.pi / 2])
+    assert a.pixel == (10.0, 20.0) and a.direction == pytest.approx((0.0, 1.0), abs=1e-12)
+    with pytest.raises(ValueError, match=r"\(u, v, angle\)"):
+        action_from_array([1.0, 2.0])
+
+
+def test_the_procedure_is_the_environments_loop():
+    """run_trial's result is what stepping the environment with the same method gives."""
+    from flatten.env import observation_for_policy
+    from flatten.policies import make_policy
+
+    protocol = ProtocolParams(max_steps=4, flat_threshold=0.999)
+    result = run_trial(SyntheticWorkcell(gain=0.6), make_policy("random"), protocol, SegmentParams(),
+                       np.random.default_rng(7))
+    wrinkle_seed, policy_seed = np.random.SeedSequence(int(np.random.default_rng(7).integers(2**63))).spawn(2)
+    env = FlattenEnv(SyntheticWorkcell(gain=0.6), protocol, SegmentParams())
+    obs, info = env.reset(options={"rng": np.random.default_rng(wrinkle_seed)})
+    policy, rng, done = make_policy("random"), np.random.default_rng(policy_seed), False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(policy.act(observation_for_policy(obs, info), rng))
+        done = terminated or truncated
+    assert result.relative_coverage == env.relative_coverages
+    assert result.stop_reason == info["stop_reason"] and result.steps == info["steps"] == 4
+
+
+def test_registered_with_gymnasium():
+    assert ENV_ID in gymnasium.registry
+    assert gymnasium.registry[ENV_ID].entry_point == "flatten.env:make_env"
+
+
+def test_a_bad_override_for_gymnasium_make_is_one_line():
+    from flatten.cli import UsageError
+
+    with pytest.raises(UsageError, match="protocol.max_stepz"):
+        gymnasium.make(ENV_ID, backend="sapien", overrides=["protocol.max_stepz=2"])
+
+
+@pytest.mark.slow
+def test_gymnasium_make_runs_a_random_agent_on_sapien():
+    """A quick episode of the registered environment on SAPIEN, as a Gymnasium user runs one."""
+    env = gymnasium.make(ENV_ID, backend="sapien", overrides=["protocol=quick", "protocol.max_steps=2",
+                                                              "protocol.stop_at_flat=false", "operator=gentle"])
+    try:
+        obs, info = env.reset(seed=0)
+        assert env.observation_space.contains(obs)
+        first = obs["rgb"].copy()
+        obs_again, _ = env.reset(seed=0)  # the same seed, the same wrinkled towel
+        np.testing.assert_array_equal(obs_again["rgb"], first)
+        rng, steps, done = np.random.default_rng(0), 0, False
+        while not done:
+            vs, us = np.nonzero(obs["mask"])  # a random agent that presses somewhere on the towel
+            k = rng.integers(len(us))
+            obs, reward, terminated, truncated, info = env.step(
+                np.array([us[k], vs[k], rng.uniform(-math.pi, math.pi)], np.float32))
+            assert np.isfinite(reward)
+            steps += "record" in info
+            done = terminated or truncated
+        assert info["stop_reason"] in ("max_steps", "flat") or info["stop_reason"].startswith("unreachable")
+        assert info["steps"] == steps <= 2
+    finally:
+        env.close()
+
+
+def test_only_a_method_that_declares_it_gets_the_ground_truth():
+    from flatten.env import observation_for_policy
+    from flatten.policies import image_policy_names, policy_class
+
+    assert [n for n in ("oracle", "random", "proposed", "human", "replay") if policy_class(n).needs_ground_truth] == ["oracle"]
+    assert image_policy_names() == ["heuristic", "learned", "proposed", "random"]
+    for privileged in (False, True):
+        env = FlattenEnv(SyntheticWorkcell(gain=0.6), ProtocolParams(), SegmentParams(), privileged=privileged)
+        obs, info = env.reset(seed=0)
+        seen = observation_for_policy(obs, info).privileged
+        assert (seen is not None) == privileged
+    assert seen.table_z == 0.0 and seen.press_refusal(np.zeros(3), np.array([1.0, 0, 0]), 0.08) is None
+    np.testing.assert_array_equal(seen.ground_truth["vertices"], env.workcell.ground_truth()["vertices"])
+
+
+def test_the_oracle_without_a_mesh_is_one_line():
+    from flatten.cli import UsageError
+    from flatten.policies import make_policy
+
+    with pytest.raises(UsageError, match="cloth mesh") as err:
+        run_trial(SyntheticWorkcell(gain=0.6, mesh=False), make_policy("oracle"), ProtocolParams(max_steps=1),
+                  SegmentParams(), np.random.default_rng(0))
+    assert "\n" not in str(err.value)
