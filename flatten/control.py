@@ -68,6 +68,16 @@ class ArmModel:
         self.q_upper = np.array(self.model.upperPositionLimit)
         self.effort_limit = np.array(self.model.effortLimit)
         self.lower = np.tril_indices(self.nv, -1)  # below the diagonal (mirroring Pinocchio's upper M)
+        self._origins_data: pin.Data | None = None
+
+    def joint_origins(self, q: np.ndarray) -> np.ndarray:
+        """(njoints, 3) the base and each joint's origin in the base frame at `q` (forward
+        kinematics on data of its own, so the controller's is left as it was)."""
+        if self._origins_data is None:
+            self._origins_data = self.model.createData()
+        pin.forwardKinematics(self.model, self._origins_data, np.asarray(q, float))
+        return np.vstack([np.zeros(3)] + [np.asarray(self._origins_data.oMi[i].translation)
+                                          for i in range(1, self.model.njoints)])
 
     def frame_id(self, frame: str | None) -> int:
         return self.tool_id if frame is None else self.model.getFrameId(frame)

@@ -117,6 +117,16 @@ class DragResult:
     message: str = ""
 
 
+@dataclass(frozen=True)
+class JointState:
+    """An arm's joints as a recording shows them: names, positions (rad) and a skeleton to
+    draw (the base, each joint's origin and the tool, base frame, (k, 3))."""
+
+    names: list[str]
+    positions: np.ndarray
+    skeleton: np.ndarray
+
+
 class Camera(ABC):
     @abstractmethod
     def capture(self) -> Frame: ...
@@ -149,6 +159,10 @@ class Arm(ABC):
 
     def press_refusal(self, start: np.ndarray, direction: np.ndarray, distance: float) -> str | None:
         """Why `press_drag(start, direction, distance)` must not be tried (one line), or None."""
+        return None
+
+    def joint_state(self) -> JointState | None:
+        """The joints now, for the recordings; None for an arm that does not report them."""
         return None
 
 

@@ -295,6 +295,11 @@ class ImpedanceArm(hal.Arm):
         self._q_observe: np.ndarray | None = None
 
     # --- state ----------------------------------------------------------------------------
+    def joint_state(self) -> hal.JointState:
+        q = self.q()
+        return hal.JointState(list(self.model.joint_names), np.asarray(q, float),
+                              np.vstack([self.model.joint_origins(q), self.tool_pose()[:3, 3]]))
+
     def tool_pose(self) -> np.ndarray:
         """base_T_tool (4x4): the ball centre frame `finger_tip`."""
         return self.model.fk(self.q())

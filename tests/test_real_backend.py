@@ -793,3 +793,21 @@ def test_a_rehearsal_says_in_one_line_when_the_envelope_refuses_the_views(sim, t
     assert message.startswith("only 0 of 14 calibration poses are reachable") and "calibration.tilt_deg" in message
     assert "\n" not in message and not (tmp_path / "cal").exists()
     assert [m.kind for m in cells[0].arm.log] == ["home"]  # the observe pose, no view
+
+
+def test_the_real_arm_reports_its_joints_for_the_recordings():
+    """The recorder logs /arm/joints and the skeleton through Arm.joint_state(): on the real
+    arm, the driver's joint reading and forward kinematics of the FR3 + finger model."""
+    from backends.real.arm import RealArm
+    from backends.real.safety import Envelope
+
+    config = RealConfig.from_dict({"table_z": TABLE_Z})
+    driver = FakeDriver(None)
+    arm = RealArm(driver, config, Envelope(config.safety, TABLE_Z))
+    joints = arm.joint_state()
+    assert len(joints.names) == 7 and joints.names[0].endswith("joint1")
+    np.testing.assert_array_equal(joints.positions, OBSERVE_Q)
+    assert joints.skeleton.shape == (9, 3)  # the base, 7 joints, the tool
+    np.testing.assert_allclose(joints.skeleton[-1], arm.tool_pose()[:3, 3])
+    np.testing.assert_allclose(joints.skeleton[0], 0.0)
+    assert 0.3 < joints.skeleton[4, 2] < 0.7  # the elbow of the observe posture, above the base

@@ -79,6 +79,7 @@ class RealArm(hal.Arm):
         self._t0 = time.perf_counter()
         self._robot_t0 = reading.robot_time_s
         self._observe_checked = False
+        self._model: Any = None  # flatten.control.ArmModel, built when a recording first asks for the joints
         if not self.dry_run:
             driver.set_collision(r.collision_torque_nm, r.collision_force_n)
 
@@ -94,6 +95,16 @@ class RealArm(hal.Arm):
 
     def q(self) -> np.ndarray:
         return self.driver.read().q
+
+    def joint_state(self) -> hal.JointState:
+        from flatten.control import ArmModel
+
+        if self._model is None:
+            self._model = ArmModel(robot_model.panda_finger_urdf(), robot_model.TOOL_FRAME)
+        reading = self.driver.read()  # (one reading: the joints and the tool of the same instant)
+        tool = reading.O_T_EE @ self.EE_T_tool
+        return hal.JointState(list(self._model.joint_names), np.asarray(reading.q, float),
+                              np.vstack([self._model.joint_origins(reading.q), tool[:3, 3]]))
 
     def reachable(self, base_T_tool: np.ndarray) -> bool:
         try:

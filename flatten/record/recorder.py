@@ -125,7 +125,6 @@ class Recorder:
         self._full: float | None = None
         self._last: Capture | None = None
         self._closed = False
-        self._pin_data = None
         self.timing_s: dict[str, float] = {"capture": 0.0, "decision": 0.0, "sinks": 0.0}
         if not (self.config.mcap or self.config.rerun):
             return
@@ -237,30 +236,14 @@ class Recorder:
         arm = cell.arm
         c.base_T_tool = np.asarray(arm.tool_pose(), float)
         c.tool_T_cam = np.asarray(cell.tool_T_cam, float)
-        q = _call(arm, "q")
-        model = getattr(arm, "model", None)
-        if q is not None and model is not None and hasattr(model, "joint_names"):
-            c.joint_names = list(model.joint_names)
-            c.joint_positions = np.asarray(q, float)
-            c.skeleton = self._skeleton(model, c.joint_positions, c.base_T_tool)
+        joints = arm.joint_state()
+        if joints is not None:
+            c.joint_names, c.joint_positions, c.skeleton = list(joints.names), joints.positions, joints.skeleton
         if self.config.mesh:
             truth = cell.ground_truth()
             if truth and "vertices" in truth and "faces" in truth:
                 c.mesh_vertices = np.asarray(truth["vertices"], np.float32)
                 c.mesh_faces = np.asarray(truth["faces"], np.uint32).reshape(-1, 3)
-
-    def _skeleton(self, model: Any, q: np.ndarray, base_T_tool: np.ndarray) -> np.ndarray | None:
-        """Joint origins (base frame) of a Pinocchio `ArmModel`, ending at the tool."""
-        try:
-            import pinocchio as pin
-
-            if self._pin_data is None:
-                self._pin_data = model.model.createData()
-            pin.forwardKinematics(model.model, self._pin_data, q)
-            points = [np.zeros(3)] + [np.asarray(self._pin_data.oMi[i].translation) for i in range(1, model.model.njoints)]
-            return np.vstack(points + [base_T_tool[:3, 3]])
-        except Exception:  # a model that is not Pinocchio's: no skeleton, the rest still records
-            return None
 
 
 class Observers:
@@ -322,14 +305,6 @@ def wrinkle_map_dict(wm: Any) -> dict[str, Any]:
         "thetas": np.round(np.asarray(wm.thetas, float), 6).tolist(),
         "com": [float(wm.com[0]), float(wm.com[1])],
     }
-
-
-def _call(obj: Any, name: str) -> Any:
-    f = getattr(obj, name, None)
-    try:
-        return f() if callable(f) else None
-    except Exception:
-        return None
 
 
 def _is_small(v: Any) -> bool:
