@@ -1,7 +1,7 @@
 """The physical description of the cloth on the table, in physical units, shared by every
 simulated workcell (`conf/cloth/*.yaml`, `cloth=towel`). Each engine derives its own
 parameters from it and writes the mapping down where it computes it
-(`backends/sapien/cloth.py ClothParams.from_spec`, `backends/pybullet/cloth.py
+(`backends/warp_cloth/params.py ClothParams.from_spec`, `backends/pybullet/cloth.py
 BulletClothParams.from_spec`).
 
 Coulomb's law for a pressed stack (`pressed_stack_motion`) is here too: which interface under

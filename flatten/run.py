@@ -23,7 +23,7 @@ import numpy as np
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from backends.registry import SIMULATED, check_backend_config, make_workcell
+from backends.registry import check_backend_config, make_workcell, simulated_backends
 from flatten.cli import UsageError, fail
 from flatten.config import CONF_DIR, GROUPS, TrialSpec, check_choice
 from flatten.hal import BackendError, Frame
@@ -274,8 +274,9 @@ def first_job(overrides: list[str]) -> list[str] | None:
 def check_method_backend(method: str, backend: str) -> None:
     """A privileged method (the oracle reads the simulator's cloth mesh) on a real cell."""
     cls = policy_class(method)
-    if cls is not None and cls.needs_ground_truth and backend not in SIMULATED:
-        raise UsageError(f"method={method} needs a simulator's ground truth; use backend={' or backend='.join(SIMULATED)}")
+    simulated = simulated_backends()
+    if cls is not None and cls.needs_ground_truth and backend not in simulated:
+        raise UsageError(f"method={method} needs a simulator's ground truth; use backend={' or backend='.join(simulated)}")
 
 
 # Launchers that come with an extra of their own (pyproject.toml), and the module each needs.

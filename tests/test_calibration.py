@@ -128,7 +128,8 @@ def test_calibration_on_sapien_end_to_end_then_a_trial_uses_the_file(tmp_path):
 
 def test_calibration_on_pybullet_end_to_end_and_the_file_drives_the_chain(tmp_path):
     pytest.importorskip("pybullet")
-    from backends.pybullet.workcell import PyBulletConfig, PyBulletWorkcell
+    from backends.pybullet.config import PyBulletConfig
+    from backends.pybullet.workcell import PyBulletWorkcell
     from flatten import robot_model
     from flatten.operators import CrumpleStyle
 

@@ -13,8 +13,10 @@ wp = pytest.importorskip("warp")
 
 import yaml  # noqa: E402
 
-from backends.sapien.cloth import ClothParams, Finger, WarpCloth, bench_cloth  # noqa: E402
 from backends.sapien.workcell import slide_palms  # noqa: E402
+from backends.warp_cloth.bench import bench_cloth  # noqa: E402
+from backends.warp_cloth.cloth import WarpCloth  # noqa: E402
+from backends.warp_cloth.params import ClothParams, Finger  # noqa: E402
 from flatten.cloth import ClothSpec, pressed_stack_motion  # noqa: E402
 from flatten.operators import CrumpleMotion, Palm, PalmGesture  # noqa: E402
 

@@ -80,7 +80,7 @@ def test_oracle_is_refused_on_a_real_cell(tmp_path):
                           capture_output=True, text=True, timeout=120, env={"PYTHONPATH": str(REPO), "PATH": ""})
     assert done.returncode == 2, done.stderr
     assert done.stderr.strip().splitlines() == [
-        "error: method=oracle needs a simulator's ground truth; use backend=sapien or backend=pybullet"]
+        "error: method=oracle needs a simulator's ground truth; use backend=pybullet or backend=sapien"]
     assert not any(tmp_path.iterdir())  # nothing written
 
 

@@ -20,7 +20,8 @@ from conftest import REPO
 
 pytest.importorskip("pybullet")
 
-from backends.pybullet.cloth import STATIC_GAIN_BY_DENSITY, BulletCloth, BulletClothParams  # noqa: E402
+from backends.pybullet.cloth import BulletCloth  # noqa: E402
+from backends.pybullet.cloth_params import STATIC_GAIN_BY_DENSITY, BulletClothParams  # noqa: E402
 from backends.pybullet.workcell import PyBulletWorkcell  # noqa: E402
 from flatten.cloth import ClothSpec, pressed_stack_motion  # noqa: E402
 from flatten.operators import (  # noqa: E402
@@ -274,7 +275,7 @@ def test_layers_never_pass_through_each_other():
 
 @pytest.mark.xfail(strict=True, reason="Bullet lets a wrinkled towel's nodes through the table while it slides "
                    "(12.9 mm deep during the drag, back on the table after it; its conjugate-gradient step holds "
-                   "only static contacts): see backends/pybullet/cloth.py from_spec")
+                   "only static contacts): see backends/pybullet/cloth_params.py from_spec")
 def test_a_drag_on_a_heavily_wrinkled_towel_stays_healthy():
     """The operator's heaviest gestures (operator=heavy, trial 0's seed: a squeeze and pushes
     of 7-12 cm) leave rucks and folds; a press near the middle dragged 8 cm outward pulls them

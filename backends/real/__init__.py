@@ -5,3 +5,14 @@ cell for the operator's steps, and a safety envelope that every motion passes fi
 Nothing here imports a driver at module level: `backends.real.config` validates a config
 without franky or pyrealsense2 installed.
 """
+
+from backends.spec import BackendSpec
+
+SPEC = BackendSpec(
+    name="real",
+    summary="a Franka arm (franky or panda-py) and a RealSense D435, with a person at the cell",
+    simulated=False,
+    config="backends.real.config:RealConfig",
+    workcell="backends.real.workcell:make_real_workcell",
+    bench=None,
+)

@@ -162,7 +162,9 @@ class RealConfig:
     camera: CameraConfig = field(default_factory=CameraConfig)
 
     @classmethod
-    def from_dict(cls, values: dict[str, Any]) -> RealConfig:
+    def from_dict(cls, values: dict[str, Any], cloth: Any = None) -> RealConfig:
+        """`cloth` (a simulator's ClothSpec) is not the real cell's to choose: whatever cloth
+        lies on its table is the one (the registry hands every backend the same arguments)."""
         values = dict(values)
         nested = {}
         for key, target in (("robot", RobotConfig), ("press", PressConfig), ("safety", SafetyConfig),

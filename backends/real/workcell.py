@@ -113,5 +113,6 @@ class RealWorkcell(Workcell):
             self.camera.close()
 
 
-def make_real_workcell(values: dict[str, Any], operator: CrumpleStyle) -> RealWorkcell:
+def make_real_workcell(values: dict[str, Any], operator: CrumpleStyle, cloth: Any = None) -> RealWorkcell:
+    """The real cell (`cloth` is ignored: the cell has whatever cloth lies on its table)."""
     return RealWorkcell(RealConfig.from_dict(values), operator)

@@ -8,10 +8,11 @@ from typing import Any
 
 import numpy as np
 
+from backends.warp_cloth.bench import bench_cloth
 from flatten.operators import CrumpleStyle
 
-from .cloth import bench_cloth
-from .workcell import SapienConfig, SapienWorkcell
+from .config import SapienConfig
+from .workcell import SapienWorkcell
 
 
 def bench_sapien(values: dict[str, Any], seconds: float = 2.0) -> list[dict[str, Any]]:

@@ -14,7 +14,6 @@ centre of the top-left pixel is (0, 0), so cx = W/2 - 0.5 for a centred principa
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
 from pathlib import Path
 
 
@@ -37,6 +36,8 @@ import sapien.render  # noqa: E402
 
 from flatten import robot_model  # noqa: E402
 from flatten.hal import Camera, Frame, Intrinsics  # noqa: E402
+
+from .config import SceneConfig  # noqa: E402
 
 # cv_T_sapcam: pose of the SAPIEN camera frame (x forward, y left, z up) in the OpenCV
 # optical frame (z forward, x right, y down). Its columns are the SAPIEN axes in OpenCV axes.
@@ -62,36 +63,6 @@ def _material(rgba, roughness: float = 0.8, metallic: float = 0.0, specular: flo
     mat.metallic = metallic
     mat.specular = specular
     return mat
-
-
-@dataclass
-class SceneConfig:
-    timestep: float = 1.0 / 500.0
-    # table: a box whose top face is at table_top_z, spanning table_x x table_y
-    table_top_z: float = 0.0
-    table_x: tuple[float, float] = (0.15, 0.95)
-    table_y: tuple[float, float] = (-0.5, 0.5)
-    table_rgb: tuple[float, float, float] = (0.74, 0.73, 0.70)  # pale, unsaturated grey
-    table_friction: float = 0.3  # ball on table (the cloth's friction lives in the cloth sim)
-    floor_z: float = -0.75
-    floor_rgb: tuple[float, float, float] = (0.30, 0.29, 0.28)
-    # lights: ambient + a key light from an angle (shadows show wrinkles) + a weak fill
-    ambient: tuple[float, float, float] = (0.18, 0.18, 0.18)
-    # from the far side of the table (+x) so the arm's shadow falls behind the camera's view
-    key_direction: tuple[float, float, float] = (-0.45, 0.55, -0.62)
-    key_rgb: tuple[float, float, float] = (2.6, 2.6, 2.5)
-    fill_direction: tuple[float, float, float] = (-0.4, -0.2, -0.9)
-    fill_rgb: tuple[float, float, float] = (0.35, 0.35, 0.4)
-    shadows: bool = True
-    shadow_map_size: int = 2048
-    # eye-in-hand camera (mounted on the URDF link `camera_optical`)
-    width: int = 720
-    height: int = 720
-    fovy_deg: float = 60.0
-    near: float = 0.02
-    far: float = 4.0
-    robot_urdf: str | None = None  # default: robot_model.panda_finger_urdf()
-    q_init: np.ndarray = field(default_factory=lambda: robot_model.Q_READY.copy())
 
 
 class ClothVisual:

@@ -9,13 +9,13 @@ vertices into a render mesh first.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from backends.warp_cloth.cloth import WarpCloth
+from backends.warp_cloth.params import Finger
 from flatten import robot_model
-from flatten.cli import UsageError
 from flatten.cloth import ClothSpec
 from flatten.hal import BackendError
 from flatten.operators import (
@@ -31,12 +31,10 @@ from flatten.sim_arm import (
     ArmConfig,
     PressDragConfig,
     SimulatedWorkcell,
-    check_override_keys,
-    simulated_config_from,
     tuples,
 )
 
-from .cloth import PHYSICAL_FIELDS, ClothParams, Finger, WarpCloth
+from .config import SapienConfig
 
 CRUMPLE_DT = 1.0 / 60.0  # s per step of the moved patch unless backend.crumple.dt says otherwise
 # The arm's hooks leave the cloth unstepped while it is at rest and the finger is away: every
@@ -44,31 +42,6 @@ CRUMPLE_DT = 1.0 / 60.0  # s per step of the moved patch unless backend.crumple.
 # ball's bottom more than FINGER_CLEARANCE above the cloth's highest point.
 REST_SPEED = 0.002  # m/s
 FINGER_CLEARANCE = 0.01  # m
-
-
-@dataclass(frozen=True)
-class SapienConfig:
-    device: str = "cpu"  # Warp device of the cloth: cpu, cuda, auto
-    cloth_center_xy: tuple[float, float] = (0.5, 0.0)
-    cloth_rgb: tuple[float, float, float] = (0.1, 0.25, 0.85)
-    cloth_every: int = 10  # physics steps (1/500 s) per cloth step
-    cloth: ClothParams = field(default_factory=ClothParams)  # from cloth=... and backend.solver
-    crumple: CrumpleMotion = field(default_factory=CrumpleMotion)
-    scene: dict[str, Any] = field(default_factory=dict)  # SceneConfig overrides
-    arm: dict[str, Any] = field(default_factory=dict)  # ArmConfig overrides
-    press: dict[str, Any] = field(default_factory=dict)  # PressDragConfig overrides
-
-    @classmethod
-    def from_dict(cls, values: dict[str, Any], cloth: ClothSpec | None = None) -> SapienConfig:
-        config = simulated_config_from(cls, values, cloth, ClothParams, PHYSICAL_FIELDS)
-        if config.device not in ("cpu", "cuda", "auto") and not config.device.startswith("cuda:"):
-            raise UsageError(f"backend.device must be cpu, cuda or auto, got {config.device!r}")
-        if config.cloth_every < 1:
-            raise UsageError(f"backend.cloth_every must be >= 1, got {config.cloth_every}")
-        from .scene import SceneConfig  # only its keys: the module imports SAPIEN
-
-        check_override_keys(config, {"scene": SceneConfig, "arm": ArmConfig, "press": PressDragConfig})
-        return config
 
 
 def _check_vulkan(err: Exception) -> BackendError:

@@ -5,7 +5,7 @@ cloth_center_xy: [0.5, 0.0]  # where the flat cloth lies, robot base frame (m)
 cloth_rgb: [0.1, 0.25, 0.85]
 cloth_every: 2               # arm physics steps (1/480 s) per cloth step (cloth.dt)
 visual_lift_m: 0.001         # the rendered cloth sits this far above the soft body's nodes
-solver:                      # Bullet's own cloth settings (backends/pybullet/cloth.py BulletClothParams); its
+solver:                      # Bullet's own cloth settings (backends/pybullet/cloth_params.py BulletClothParams); its
                              # physics comes from cloth=... (conf/cloth/) through BulletClothParams.from_spec
   resolution: 25             # SAPIEN's cloth is 40x40; Bullet's cloth costs ~20 ms a step at 25x25
                              # (~n^3.5: 20x20 ~11 ms, 30x30 ~42 ms); 25x25 keeps a paper trial under 4 min
@@ -13,7 +13,7 @@ solver:                      # Bullet's own cloth settings (backends/pybullet/cl
   spring_damping_stiffness: 0.1
   use_face_contact: true
   use_self_collision: false  # Bullet's self-collision blew the towel up in heavy and folds_heavy
-                             # wrinklings in every setting tried (backends/pybullet/cloth.py)
+                             # wrinklings in every setting tried (backends/pybullet/cloth_params.py)
   dt: 0.004166666666666667   # 1/240 s: explicit springs with implicit damping are stable while
                              # dt * elastic / damping < 2, i.e. dt < 1/200 s here (1/120 exploded)
   settle_s: 0.3              # s the cloth keeps stepping, at most, after something moved it

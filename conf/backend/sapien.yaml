@@ -4,7 +4,7 @@ device: cpu                  # Warp device of the cloth: cpu, cuda or auto
 cloth_center_xy: [0.5, 0.0]  # where the flat cloth lies, robot base frame (m)
 cloth_rgb: [0.1, 0.25, 0.85]
 cloth_every: 10              # arm physics steps (1/500 s) per cloth step
-solver:                      # the Warp cloth's own settings (backends/sapien/cloth.py ClothParams); its
+solver:                      # the Warp cloth's own settings (backends/warp_cloth/params.py ClothParams); its
                              # physics comes from cloth=... (conf/cloth/) through ClothParams.from_spec
   resolution: 40
 crumple:                     # how the simulated operator moves the cloth (step 3)

@@ -1,7 +1,7 @@
 # A cotton terry hand towel on a laminate (melamine) lab table: the default cloth of every
 # simulated workcell (flatten/cloth.py ClothSpec). Physical units; each value says where it
 # comes from. Each engine derives its own parameters from these (ClothParams.from_spec in
-# backends/sapien/cloth.py, BulletClothParams.from_spec in backends/pybullet/cloth.py).
+# backends/warp_cloth/params.py, BulletClothParams.from_spec in backends/pybullet/cloth_params.py).
 name: towel
 # The workcell's square cloth (the paper does not give its towel's size; 0.35 m lies well
 # inside the arm's reach from the observe pose and the camera's 0.69 m view).

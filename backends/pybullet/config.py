@@ -1,0 +1,75 @@
+"""Everything the PyBullet workcell can be told, checked without starting Bullet:
+`PyBulletConfig` (conf/backend/pybullet.yaml) with its scene (`SceneConfig`), the arm and the
+press (flatten/sim_arm.py's ArmConfig and PressDragConfig) and Bullet's cloth settings
+(cloth_params.py BulletClothParams, derived from the physical cloth=...)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from flatten import robot_model
+from flatten.cli import UsageError
+from flatten.cloth import ClothSpec
+from flatten.operators import CrumpleMotion
+from flatten.sim_arm import ArmConfig, PressDragConfig, check_override_keys, simulated_config_from
+
+from .cloth_params import PHYSICAL_FIELDS, BulletClothParams
+
+
+@dataclass
+class SceneConfig:
+    timestep: float = 1.0 / 480.0  # arm physics step (the cloth steps at 1/240 s, every 2nd)
+    table_top_z: float = 0.0
+    table_x: tuple[float, float] = (0.15, 0.95)
+    table_y: tuple[float, float] = (-0.5, 0.5)
+    table_rgb: tuple[float, float, float] = (0.74, 0.73, 0.70)  # the SAPIEN table's grey
+    table_friction: float = 0.3  # ball on table
+    floor_z: float = -0.75
+    floor_rgb: tuple[float, float, float] = (0.30, 0.29, 0.28)
+    # TinyRenderer light: direction the light travels (like SAPIEN's key light) and shading
+    light_direction: tuple[float, float, float] = (0.45, 0.55, -0.62)
+    light_rgb: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    ambient: float = 0.45
+    diffuse: float = 0.55
+    specular: float = 0.05
+    shadows: bool = True
+    width: int = 720
+    height: int = 720
+    fovy_deg: float = 60.0
+    near: float = 0.02
+    far: float = 4.0
+    robot_urdf: str | None = None  # default: robot_model.panda_finger_urdf()
+    q_init: np.ndarray = field(default_factory=lambda: robot_model.Q_READY.copy())
+
+
+@dataclass(frozen=True)
+class PyBulletConfig:
+    cloth_center_xy: tuple[float, float] = (0.5, 0.0)
+    cloth_rgb: tuple[float, float, float] = (0.1, 0.25, 0.85)
+    cloth_every: int = 2  # arm physics steps (1/480 s) per cloth step
+    visual_lift_m: float = 0.001  # the visual proxy is drawn this far above the nodes
+    cloth: BulletClothParams = field(default_factory=BulletClothParams)  # from cloth=... and backend.solver
+    crumple: CrumpleMotion = field(default_factory=CrumpleMotion)  # steps at cloth.dt
+    scene: dict[str, Any] = field(default_factory=dict)  # SceneConfig overrides
+    arm: dict[str, Any] = field(default_factory=dict)  # ArmConfig overrides
+    press: dict[str, Any] = field(default_factory=dict)  # PressDragConfig overrides
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any], cloth: ClothSpec | None = None) -> PyBulletConfig:
+        config = simulated_config_from(cls, values, cloth, BulletClothParams, PHYSICAL_FIELDS)
+        if isinstance(config.cloth_every, bool) or not isinstance(config.cloth_every, int) or config.cloth_every < 1:
+            raise UsageError(f"backend.cloth_every must be an integer >= 1, got {config.cloth_every!r}")
+        if not 0 <= config.visual_lift_m < 0.01:
+            raise UsageError(f"backend.visual_lift_m must be in [0, 0.01), got {config.visual_lift_m!r}")
+        if config.crumple.dt is not None:
+            raise UsageError("backend.crumple.dt is not used on pybullet: the cloth steps at backend.solver.dt")
+        check_override_keys(config, {"scene": SceneConfig, "arm": ArmConfig, "press": PressDragConfig})
+        scene_dt = float(config.scene.get("timestep", SceneConfig.timestep))
+        if not math.isclose(scene_dt * config.cloth_every, config.cloth.dt, rel_tol=1e-6):
+            raise UsageError(f"backend.solver.dt ({config.cloth.dt:.6g} s) must equal backend.scene.timestep x "
+                             f"backend.cloth_every ({scene_dt:.6g} x {config.cloth_every})")
+        return config
