@@ -59,10 +59,15 @@ def check_backend(name: str) -> None:
     backend_spec(name)
 
 
+def backend_config(name: str, values: dict[str, Any], cloth: ClothSpec | None = None) -> Any:
+    """The backend's typed config from its conf/backend values (and, in simulation, the
+    engine's cloth derived from `cloth`), checked without starting anything (one-line
+    UsageError). This is what `make_workcell` takes."""
+    return backend_spec(name).load("config").from_dict(values, cloth)
+
+
 def check_backend_config(name: str, values: dict[str, Any], cloth: ClothSpec | None = None) -> None:
-    """Validate a backend's config (and, in simulation, the engine's cloth derived from
-    `cloth`) without starting it (one-line UsageError)."""
-    backend_spec(name).load("config").from_dict(values, cloth)
+    backend_config(name, values, cloth)
 
 
 def bench_backend(name: str, values: dict[str, Any], seconds: float = 2.0) -> list[dict[str, Any]]:
@@ -74,7 +79,10 @@ def bench_backend(name: str, values: dict[str, Any], seconds: float = 2.0) -> li
     return spec.load("bench")(values, seconds)
 
 
-def make_workcell(name: str, values: dict[str, Any], operator: CrumpleStyle, cloth: ClothSpec | None = None) -> Workcell:
-    """The workcell; a simulated one lays `cloth` (default: the towel) on its table, the
-    real one has whatever cloth lies there."""
-    return backend_spec(name).load("workcell")(values, operator, cloth)
+def make_workcell(name: str, config: Any, operator: CrumpleStyle, cloth: ClothSpec | None = None) -> Workcell:
+    """The workcell of `config`, the backend's typed config (`backend_config`, as a TrialSpec
+    holds it), or of its conf/backend values, checked here; a simulated one lays `cloth`
+    (default: the towel) on its table, the real one has whatever cloth lies there."""
+    if isinstance(config, dict):
+        config = backend_config(name, config, cloth)
+    return backend_spec(name).load("workcell")(config, operator)

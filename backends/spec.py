@@ -22,7 +22,7 @@ class BackendSpec:
     summary: str  # one line for listings
     simulated: bool  # whether it has a ground truth (privileged methods run only there)
     config: str  # "module:Class": `Class.from_dict(values, cloth)` checks a config, starting nothing
-    workcell: str  # "module:function": `function(values, operator, cloth)` -> flatten.hal.Workcell
+    workcell: str  # "module:function": `function(config, operator)` -> flatten.hal.Workcell (config: the above's)
     bench: str | None = None  # "module:function": `function(values, seconds)` -> rows of figures
 
     def load(self, part: str) -> Any:

@@ -104,26 +104,17 @@ def pin_to_one_core() -> None:
 
 def bench_sim(argv: list[str]):
     """Backend figures, then one protocol=quick trial timed end to end."""
-    from hydra import compose, initialize_config_dir
-
-    from backends.registry import bench_backend, check_backend_config
-    from flatten.config import CONF_DIR, TrialSpec, check_choice
+    from backends.registry import bench_backend
+    from flatten.config import compose_trial
     from flatten.run import run_job
 
     options = dict(arg.split("=", 1) for arg in argv if arg.split("=", 1)[0] in ("seconds", "trial"))
     hydra_args = [arg for arg in argv if arg.split("=", 1)[0] not in ("seconds", "trial")]
-    for arg in hydra_args:
-        key, _, value = arg.partition("=")
-        if key in ("backend", "method", "operator", "protocol"):
-            check_choice(key, value)
     try:
         seconds = float(options.get("seconds", 2.0))
     except ValueError:
         raise UsageError(f"seconds must be a number, got {options['seconds']!r}") from None
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose("config", overrides=["protocol=quick", *hydra_args])
-    spec = TrialSpec.from_config(cfg)
-    check_backend_config(spec.backend, spec.backend_config, spec.cloth)
+    cfg, spec = compose_trial(["protocol=quick", *hydra_args])
     common = {"bench": "sim", "backend": spec.backend}
     for row in bench_backend(spec.backend, spec.backend_config, seconds):
         yield common | row

@@ -19,7 +19,7 @@ import numpy as np
 
 from flatten.calibration import CalibrationError, CalibrationParams, Calibrator, Chessboard, plan_views, write_hand_eye
 from flatten.cli import UsageError, dataclass_from, fail, parse_overrides, take_group
-from flatten.config import CONF_DIR, TrialSpec, check_choice
+from flatten.config import CONF_DIR, check_choice, compose_trial
 from flatten.geometry import invert, pixel_to_base, transform
 from flatten.hal import BackendError, Workcell
 
@@ -72,9 +72,7 @@ def calibrate(cell: Workcell, board: Chessboard, params: CalibrationParams, out:
 
 
 def main(argv: list[str]) -> dict[str, Any]:
-    from hydra import compose, initialize_config_dir
-
-    from backends.registry import check_backend_config, make_workcell
+    from backends.registry import make_workcell
 
     positional, overrides = parse_overrides(argv)
     if positional:
@@ -87,15 +85,9 @@ def main(argv: list[str]) -> dict[str, Any]:
     hydra_overrides = [f"{k}={v}" for k, v in overrides.items()]
     if "backend" in overrides:
         check_choice("backend", str(overrides["backend"]))
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        try:
-            cfg = compose("config", overrides=hydra_overrides)
-        except Exception as err:
-            raise UsageError(str(err).strip().splitlines()[0]) from None
-    spec = TrialSpec.from_config(cfg)
-    check_backend_config(spec.backend, spec.backend_config, spec.cloth)
+    _, spec = compose_trial(hydra_overrides)
     board = Chessboard.from_yaml(BOARD_FILE)
-    with make_workcell(spec.backend, spec.backend_config, spec.operator, spec.cloth) as cell:
+    with make_workcell(spec.backend, spec.backend_settings, spec.operator) as cell:
         summary = calibrate(cell, board, params, out, seed=int(seed))
     return {"backend": spec.backend} | summary
 

@@ -1,13 +1,16 @@
-"""From a composed Hydra config to validated dataclasses: every user mistake becomes a
-one-line UsageError naming the key."""
+"""From the command line's overrides to a checked, typed TrialSpec, in one pass: compose the
+config from conf/ (`compose_config`), then `TrialSpec.from_config`, the one place a user's
+config mistake is found, as a one-line UsageError naming the key (the backend's own keys by
+its config class, through the registry; the method's parameters by the method)."""
 
 from __future__ import annotations
 
 import zlib
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from flatten.cli import UsageError, dataclass_from
@@ -31,6 +34,37 @@ def check_choice(group: str, choice: str) -> None:
         raise UsageError(f"unknown {group} {choice!r}; choose one of: {', '.join(options)}")
 
 
+def compose_config(overrides: list[str]) -> DictConfig:
+    """conf/config.yaml with `overrides` (Hydra's syntax, no hydra.* keys), as a job would
+    see it; an unknown group choice, or Hydra's own override error, is one line."""
+    from hydra import compose, initialize_config_dir
+
+    for arg in overrides:
+        key, _, value = arg.partition("=")
+        if key.lstrip("+~") in GROUPS:
+            check_choice(key.lstrip("+~"), value)
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        try:
+            return compose("config", overrides=list(overrides))
+        except Exception as err:
+            # A key the YAML lacks inside a config group (backend.solver.mass_kg, an old
+            # backend.cloth.*): composed with "+" so that our own checks name it and what to
+            # set instead, where Hydra would only suggest appending it.
+            grouped = [a if a.startswith(("+", "~")) or a.split(".", 1)[0] not in GROUPS else "+" + a for a in overrides]
+            try:
+                return compose("config", overrides=grouped)
+            except Exception:
+                lines = [line.strip() for line in str(err).strip().splitlines() if line.strip()]
+                raise UsageError(" ".join(lines[:2])[:300]) from None
+
+
+def compose_trial(overrides: list[str]) -> tuple[DictConfig, TrialSpec]:
+    """The composed config and its checked TrialSpec: the one config pass of every entry point."""
+    cfg = compose_config(overrides)
+    return cfg, TrialSpec.from_config(cfg)
+
+
 @dataclass(frozen=True)
 class TrialSpec:
     backend: str
@@ -45,6 +79,10 @@ class TrialSpec:
     trial: int
     seed: int
     calibration: str = "ground_truth"
+    # the backend's typed config (backends/NAME/config.py), what the workcell is made of
+    backend_settings: Any = field(default=None, compare=False, repr=False)
+    # the measured hand-eye mounting of calibration=file:PATH (None: the workcell's own)
+    hand_eye: np.ndarray | None = field(default=None, compare=False, repr=False)
 
     @classmethod
     def from_config(cls, cfg: DictConfig) -> TrialSpec:
@@ -75,18 +113,24 @@ class TrialSpec:
         method = raw["method"]
         cloth = dataclass_from(ClothSpec, dict(raw["cloth"]), "cloth")
         calibration = str(raw.get("calibration", "ground_truth"))
+        hand_eye = None
         if calibration != "ground_truth":
             if not calibration.startswith("file:"):
                 raise UsageError(f"calibration must be ground_truth or file:PATH, got {calibration!r}")
             from flatten.calibration import load_hand_eye
 
             try:
-                load_hand_eye(Path(calibration[len("file:"):]))
+                hand_eye = load_hand_eye(Path(calibration[len("file:"):]))
             except ValueError as err:
                 raise UsageError(str(err)) from None
-        return cls(
-            backend=str(raw["backend"]["name"]),
-            backend_config={k: v for k, v in raw["backend"].items() if k != "name"},
+        backend = str(raw["backend"]["name"])
+        backend_values = {k: v for k, v in raw["backend"].items() if k != "name"}
+        from backends.registry import backend_config, backend_spec
+
+        settings = backend_config(backend, backend_values, cloth)
+        spec = cls(
+            backend=backend,
+            backend_config=backend_values,
             cloth=cloth,
             method=str(method["name"]),
             method_params=dict(method.get("params") or {}),
@@ -97,15 +141,31 @@ class TrialSpec:
             trial=trial,
             seed=seed,
             calibration=calibration,
+            backend_settings=settings,
+            hand_eye=hand_eye,
         )
+        spec.check_method(simulated=backend_spec(backend).simulated)
+        return spec
 
-    def tool_T_cam(self):
+    def check_method(self, simulated: bool) -> None:
+        """The method's parameters (by the method's own checks; nothing starts) and whether
+        it can run on this backend (a privileged method needs a simulator's ground truth)."""
+        from flatten.policies import make_policy, policy_class
+
+        cls = policy_class(self.method)
+        if cls is not None and cls.needs_ground_truth and not simulated:
+            from backends.registry import simulated_backends
+
+            raise UsageError(f"method={self.method} needs a simulator's ground truth; use backend="
+                             + " or backend=".join(simulated_backends()))
+        try:
+            make_policy(self.method, **self.policy_params())
+        except ValueError as err:
+            raise UsageError(str(err)) from None
+
+    def tool_T_cam(self) -> np.ndarray | None:
         """The measured mounting to use, or None to keep the workcell's own."""
-        if self.calibration == "ground_truth":
-            return None
-        from flatten.calibration import load_hand_eye
-
-        return load_hand_eye(Path(self.calibration[len("file:"):]))
+        return self.hand_eye
 
     def policy_params(self) -> dict[str, Any]:
         from flatten.policies import policy_fields

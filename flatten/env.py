@@ -226,21 +226,14 @@ def make_env(backend: str = "sapien", overrides: list[str] | tuple[str, ...] = (
     """The environment of `python -m flatten.run backend=BACKEND OVERRIDES...`: the same
     config (conf/, with its checks: a bad key or value is one UsageError line), the
     workcell it builds (and owns) and the hand-eye calibration it uses."""
-    from hydra import compose, initialize_config_dir
-
     from backends.registry import make_workcell
-    from flatten.config import CONF_DIR, TrialSpec
-    from flatten.run import prevalidate
+    from flatten.config import check_choice, compose_trial
 
-    argv = [f"backend={backend}", *overrides]
-    prevalidate(argv)
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose("config", overrides=argv)
-    spec = TrialSpec.from_config(cfg)
-    cell = make_workcell(spec.backend, spec.backend_config, spec.operator, spec.cloth)
-    measured = spec.tool_T_cam()
-    if measured is not None:
-        cell.tool_T_cam = measured
+    check_choice("backend", backend)
+    _, spec = compose_trial([f"backend={backend}", *overrides])
+    cell = make_workcell(spec.backend, spec.backend_settings, spec.operator)
+    if spec.hand_eye is not None:
+        cell.tool_T_cam = spec.hand_eye
     return FlattenEnv(cell, spec.protocol, spec.segment, owns_workcell=True, render_mode=render_mode)
 
 

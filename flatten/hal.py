@@ -75,7 +75,7 @@ class Intrinsics:
         """(n, 2) pixels -> (n, 3) camera-frame directions with z = 1 (undistorted)."""
         px = np.atleast_2d(np.asarray(pixels, dtype=np.float64))
         if self.model == "none":
-            xy = np.stack([(px[:, 0] - self.cx) / self.fx, (px[:, 1] - self.cy) / self.fy], 1)
+            xy: np.ndarray = np.stack([(px[:, 0] - self.cx) / self.fx, (px[:, 1] - self.cy) / self.fy], 1)
         elif self.model == "kannala_brandt4":
             xy = cv2.fisheye.undistortPoints(px.reshape(-1, 1, 2), self.K, self._dist.reshape(4, 1)).reshape(-1, 2)
         else:
@@ -142,7 +142,9 @@ class Arm(ABC):
         """base_T_tool now."""
 
     @abstractmethod
-    def move_to(self, base_T_tool: np.ndarray) -> None: ...
+    def move_to(self, base_T_tool: np.ndarray) -> float | None:
+        """Move the tool to base_T_tool; returns the remaining position error (m) where the
+        arm measures one (the simulated arms), else None."""
 
     @abstractmethod
     def press_drag(self, start: np.ndarray, direction: np.ndarray, distance: float) -> DragResult:
@@ -150,8 +152,9 @@ class Arm(ABC):
         binding), drag `distance` metres along the horizontal unit `direction`, lift."""
 
     @abstractmethod
-    def home(self) -> None:
-        """Go to the observe pose (the camera looks down at the cloth)."""
+    def home(self) -> float | None:
+        """Go to the observe pose (the camera looks down at the cloth); returns the remaining
+        position error (m) where the arm measures one, else None."""
 
     def reachable(self, base_T_tool: np.ndarray) -> bool:
         """Whether `move_to(base_T_tool)` can succeed (inverse kinematics, limits)."""

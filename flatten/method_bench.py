@@ -39,10 +39,8 @@ def count_option(options: dict[str, str], key: str, default: int, least: int) ->
 
 
 def bench_methods(argv: list[str]) -> Iterator[dict[str, Any]]:
-    from hydra import compose, initialize_config_dir
-
     from backends.registry import make_workcell
-    from flatten.config import CONF_DIR, TrialSpec, check_choice
+    from flatten.config import check_choice, compose_trial
     from flatten.policies import make_policy
     from flatten.procedure import run_trial
 
@@ -51,15 +49,13 @@ def bench_methods(argv: list[str]) -> Iterator[dict[str, Any]]:
     for m in methods:
         check_choice("method", m)
     trials, first = count_option(options, "trials", 3, 1), count_option(options, "first_trial", 0, 0)
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        specs = {m: [TrialSpec.from_config(compose("config", overrides=["protocol=quick", *hydra_args,
-                                                                        f"method={m}", f"trial={t}"]))
-                     for t in range(first, first + trials)] for m in methods}
+    specs = {m: [compose_trial(["protocol=quick", *hydra_args, f"method={m}", f"trial={t}"])[1]
+                 for t in range(first, first + trials)] for m in methods}
     for m, method_specs in specs.items():
         figures = []
         for spec in method_specs:
             policy = make_policy(spec.method, **spec.policy_params())
-            with make_workcell(spec.backend, spec.backend_config, spec.operator, spec.cloth) as cell:
+            with make_workcell(spec.backend, spec.backend_settings, spec.operator) as cell:
                 result = run_trial(cell, policy, spec.protocol, spec.segment, np.random.default_rng(spec.seed))
             figures.append(trial_figures(result.as_dict()))
         spec = method_specs[0]

@@ -22,19 +22,16 @@ DIRECTIONS = 24
 
 
 def bench_reach(argv: list[str]) -> Iterator[dict[str, Any]]:
-    from hydra import compose, initialize_config_dir
-
     from backends.registry import make_workcell
     from flatten.cli import UsageError
-    from flatten.config import CONF_DIR, TrialSpec
+    from flatten.config import compose_trial
 
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        spec = TrialSpec.from_config(compose("config", overrides=list(argv)))
+    _, spec = compose_trial(list(argv))
     if spec.backend == "real":
         raise UsageError("the reach bench needs a simulated backend (sapien or pybullet)")
     d = spec.protocol.drag_distance_m
     disc = None
-    with make_workcell(spec.backend, spec.backend_config, spec.operator, spec.cloth) as cell:
+    with make_workcell(spec.backend, spec.backend_settings, spec.operator) as cell:
         centre = np.array([*cell.config.cloth_center_xy, cell.table_z])
         for r in RINGS_M:
             refused = []  # directions (deg, 0 = +x away from the robot, 90 = its left)

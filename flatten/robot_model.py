@@ -60,6 +60,22 @@ def _rpy_to_matrix(rpy) -> np.ndarray:
     return rz @ ry @ rx  # URDF: fixed-axis roll, then pitch, then yaw
 
 
+def _find(el: ET.Element, tag: str) -> ET.Element:
+    """The child `<tag>` of a URDF element, which the format requires."""
+    child = el.find(tag)
+    if child is None:
+        raise ValueError(f"URDF <{el.tag} name={el.get('name')!r}> has no <{tag}>")
+    return child
+
+
+def _attr(el: ET.Element, name: str) -> str:
+    """The attribute `name` of a URDF element, which the format requires."""
+    value = el.get(name)
+    if value is None:
+        raise ValueError(f"URDF <{el.tag}> has no attribute {name!r}")
+    return value
+
+
 def _origin_to_T(origin: ET.Element | None) -> np.ndarray:
     T = np.eye(4)
     if origin is None:
@@ -73,8 +89,8 @@ def tool_T_cam(finger_urdf: Path | str = FINGER_URDF) -> np.ndarray:
     """Pose of the camera optical frame (OpenCV) in the tool frame `finger_tip`, 4x4."""
     root = ET.parse(finger_urdf).getroot()
     for joint in root.iter("joint"):
-        if joint.find("child").get("link") == CAMERA_FRAME:
-            if joint.find("parent").get("link") != TOOL_FRAME:
+        if _find(joint, "child").get("link") == CAMERA_FRAME:
+            if _find(joint, "parent").get("link") != TOOL_FRAME:
                 raise ValueError(f"{finger_urdf}: {CAMERA_FRAME} must hang from {TOOL_FRAME}")
             return _origin_to_T(joint.find("origin"))
     raise ValueError(f"{finger_urdf} has no joint to {CAMERA_FRAME}")
@@ -83,13 +99,13 @@ def tool_T_cam(finger_urdf: Path | str = FINGER_URDF) -> np.ndarray:
 def flange_T_tool(finger_urdf: Path | str = FINGER_URDF) -> np.ndarray:
     """Pose of `finger_tip` in `panda_link8`, 4x4 (from the finger URDF's fixed joints)."""
     root = ET.parse(finger_urdf).getroot()
-    parent_of = {j.find("child").get("link"): j for j in root.iter("joint")}
+    parent_of = {_find(j, "child").get("link"): j for j in root.iter("joint")}
     T = np.eye(4)
     link = TOOL_FRAME
     while link in parent_of:
         joint = parent_of[link]
         T = _origin_to_T(joint.find("origin")) @ T
-        link = joint.find("parent").get("link")
+        link = _attr(_find(joint, "parent"), "link")
     mount = np.eye(4)
     mount[:3, :3] = _rpy_to_matrix(_FLANGE_TO_FINGER_RPY)
     return mount @ T
@@ -118,11 +134,11 @@ def _build_urdf_text() -> str:
     for el in arm:
         if el.tag == "link" and el.get("name") in keep_links:
             robot.append(copy.deepcopy(el))
-        elif el.tag == "joint" and el.find("child").get("link") in keep_links:
+        elif el.tag == "joint" and _find(el, "child").get("link") in keep_links:
             robot.append(copy.deepcopy(el))
 
     for mesh in robot.iter("mesh"):
-        fn = mesh.get("filename")
+        fn = _attr(mesh, "filename")
         if fn.startswith("package://"):
             fn = fn[len("package://"):]
         path = (mesh_dir / fn).resolve()
@@ -133,10 +149,10 @@ def _build_urdf_text() -> str:
     # panda_link8 is massless in pybullet_data; PhysX wants a positive mass on every link.
     for link in robot.iter("link"):
         if link.get("name") == FLANGE_FRAME:
-            inertial = link.find("inertial")
-            inertial.find("mass").set("value", _TINY_INERTIAL["mass"])
+            inertial = _find(link, "inertial")
+            _find(inertial, "mass").set("value", _TINY_INERTIAL["mass"])
             i = _TINY_INERTIAL["inertia"]
-            inertial.find("inertia").attrib.update(
+            _find(inertial, "inertia").attrib.update(
                 {"ixx": i, "iyy": i, "izz": i, "ixy": "0", "ixz": "0", "iyz": "0"})
 
     for el in finger:

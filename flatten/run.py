@@ -23,12 +23,12 @@ import numpy as np
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from backends.registry import check_backend_config, make_workcell, simulated_backends
+from backends.registry import make_workcell
 from flatten.cli import UsageError, fail
-from flatten.config import CONF_DIR, GROUPS, TrialSpec, check_choice
+from flatten.config import CONF_DIR, GROUPS, TrialSpec, check_choice, compose_trial
 from flatten.hal import BackendError, Frame
 from flatten.perception import NoClothError
-from flatten.policies import Action, make_policy, policy_class
+from flatten.policies import Action, make_policy
 from flatten.procedure import run_trial
 from flatten.progress import ProgressLines
 from flatten.provenance import provenance
@@ -78,13 +78,10 @@ def run_job(cfg: DictConfig, out_dir: Path, clock: StageClock | None = None) -> 
     """One trial of `cfg` into `out_dir` (results.json, recordings, the step strip); `clock`
     (the trial bench) times its stages."""
     stage = clock.stage if clock is not None else (lambda name: nullcontext())
-    spec = TrialSpec.from_config(cfg)
+    spec = TrialSpec.from_config(cfg)  # (every check: a sweep's jobs are not prevalidated one by one)
     record_cfg = RecordConfig.from_config(OmegaConf.to_container(cfg.get("record"), resolve=True)
                                           if cfg.get("record") is not None else None)
-    try:
-        policy = make_policy(spec.method, **spec.policy_params())
-    except ValueError as err:  # (a sweep's jobs are not prevalidated one by one)
-        raise UsageError(str(err)) from None
+    policy = make_policy(spec.method, **spec.policy_params())
     overlays = Overlays()  # (the strip and the recorder show the same drawing of each decision)
     strip = StepStrip(overlays)
     resolved = OmegaConf.to_container(cfg, resolve=True)
@@ -94,11 +91,10 @@ def run_job(cfg: DictConfig, out_dir: Path, clock: StageClock | None = None) -> 
     }
     origin = provenance()  # (once a job: the commit and versions it ran with)
     with stage("setup"):
-        cell = make_workcell(spec.backend, spec.backend_config, spec.operator, spec.cloth)
+        cell = make_workcell(spec.backend, spec.backend_settings, spec.operator)
     with cell:
-        measured = spec.tool_T_cam()
-        if measured is not None:
-            cell.tool_T_cam = measured
+        if spec.hand_eye is not None:
+            cell.tool_T_cam = spec.hand_eye
         with stage("setup"):
             recorder = Recorder(out_dir, record_cfg, workcell=cell, meta=identity | {"provenance": json.dumps(origin)},
                                 resolved_config=resolved, drag_distance_m=spec.protocol.drag_distance_m,
@@ -198,34 +194,12 @@ def prevalidate(argv: list[str]) -> None:
         if key.lstrip("+~") in GROUPS:
             for choice in value.split(",") if multirun else [value]:
                 check_choice(key.lstrip("+~"), choice)
-    from hydra import compose, initialize_config_dir
-
     # A sweep's first job stands for all of them: a key or value it gets wrong, they all do
     # (the group choices of every job were checked above).
     job = first_job(overrides) if multirun else overrides
     if job is None:
         return
-    plain = [a for a in job if not a.startswith("hydra")]
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        try:
-            cfg = compose("config", overrides=plain)
-        except Exception as err:  # Hydra's own override errors: one line of what it says
-            # A key the YAML lacks inside a config group (backend.solver.mass_kg, an old
-            # backend.cloth.*): our own checks name it and what to set instead, where Hydra
-            # would only suggest appending it with "+".
-            grouped = [a if a.startswith(("+", "~")) or a.split(".", 1)[0] not in GROUPS else "+" + a for a in plain]
-            try:
-                cfg = compose("config", overrides=grouped)
-            except Exception:
-                lines = [line.strip() for line in str(err).strip().splitlines() if line.strip()]
-                raise UsageError(" ".join(lines[:2])[:300]) from None
-    spec = TrialSpec.from_config(cfg)
-    check_backend_config(spec.backend, spec.backend_config, spec.cloth)
-    check_method_backend(spec.method, spec.backend)
-    try:
-        make_policy(spec.method, **spec.policy_params())  # its parameters' own checks (nothing starts)
-    except ValueError as err:
-        raise UsageError(str(err)) from None
+    cfg, _ = compose_trial([a for a in job if not a.startswith("hydra")])
     check_run_keys(cfg)
 
 
@@ -269,14 +243,6 @@ def first_job(overrides: list[str]) -> list[str] | None:
         except Exception:  # glob() needs Hydra's config loader, interval() a sweeper that samples it
             return None
     return job
-
-
-def check_method_backend(method: str, backend: str) -> None:
-    """A privileged method (the oracle reads the simulator's cloth mesh) on a real cell."""
-    cls = policy_class(method)
-    simulated = simulated_backends()
-    if cls is not None and cls.needs_ground_truth and backend not in simulated:
-        raise UsageError(f"method={method} needs a simulator's ground truth; use backend={' or backend='.join(simulated)}")
 
 
 # Launchers that come with an extra of their own (pyproject.toml), and the module each needs.

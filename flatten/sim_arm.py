@@ -38,13 +38,14 @@ from flatten.cloth import ClothSpec
 from flatten.control import (
     ArmModel,
     CartesianImpedanceController,
+    ControllerState,
     IKError,
     ImpedanceGains,
     joint_impedance_torque,
     pose_error,
 )
 from flatten.geometry import rot_z
-from flatten.operators import CrumpleMotion, PalmGesture, plan_wrinkles
+from flatten.operators import CrumpleMotion, CrumpleStyle, PalmGesture, plan_wrinkles
 
 StepHook = Callable[[float, np.ndarray, np.ndarray], None]
 # Turns of the tool about the vertical a press may use, smallest first (the finger is round).
@@ -170,7 +171,7 @@ def backend_config_from(cls: type, values: dict[str, Any], nested: dict[str, typ
     """A backend's frozen config dataclass from its YAML dict: the `nested` groups (e.g.
     cloth, crumple) parsed into their own dataclasses first, every error one line."""
     values = dict(values)
-    parsed = {key: dataclass_from(target, values.pop(key, {}) or {}, f"backend.{key}")
+    parsed: dict[str, Any] = {key: dataclass_from(target, values.pop(key, {}) or {}, f"backend.{key}")
               for key, target in nested.items()}
     return replace(dataclass_from(cls, values, "backend"), **parsed)
 
@@ -179,7 +180,7 @@ OLD_CLOTH_SECTION = ("backend.cloth is gone: the cloth's physics is cloth.* (con
                      "the engine's own settings backend.solver.* (e.g. backend.solver.resolution=20)")
 
 
-def solver_params_from(cls: type, spec: ClothSpec, solver: dict[str, Any], physical: dict[str, str]) -> Any:
+def solver_params_from(cls: type[Any], spec: ClothSpec, solver: dict[str, Any], physical: dict[str, str]) -> Any:
     """An engine's cloth parameters: `cls.from_spec(spec, **solver)`, where `solver` is the
     backend's `solver:` section (the engine's own settings) and `physical` maps the fields that
     follow from the cloth to the cloth.* key that sets them. Every error is one line."""
@@ -452,12 +453,19 @@ class ImpedanceArm(hal.Arm):
         self._stop_target()
         for _ in range(max(1, int(timeout / self.dt))):
             self.step()
-            e = self.controller.state.pose_error
-            v = self.controller.state.tool_twist
+            state = self._control_state()
+            e, v = state.pose_error, state.tool_twist
             if (np.linalg.norm(e[:3]) < c.settle_pos_tol and np.linalg.norm(e[3:]) <
                     c.settle_rot_tol and np.linalg.norm(v[:3]) < c.settle_vel_tol):
                 break
-        return float(np.linalg.norm(self.controller.state.pose_error[:3]))
+        return float(np.linalg.norm(self._control_state().pose_error[:3]))
+
+    def _control_state(self) -> ControllerState:
+        """The impedance controller's state at its last step (there is one once step() ran)."""
+        state = self.controller.state
+        if state is None:
+            raise RuntimeError("the impedance controller has not stepped yet")
+        return state
 
     def move_to(self, pose: np.ndarray, duration: float | None = None,
                 settle: bool = True) -> float:
@@ -479,7 +487,7 @@ class ImpedanceArm(hal.Arm):
             return 0.0
         self._follow(T0, pose, duration)
         return self.settle() if settle else float(np.linalg.norm(
-            self.controller.state.pose_error[:3]))
+            self._control_state().pose_error[:3]))
 
     def _glide(self, pose: np.ndarray, duration: float) -> bool:
         """The kinematic move_to: the tool pose follows the min-jerk path from where it is to
@@ -683,10 +691,10 @@ class ImpedanceArm(hal.Arm):
         filtered = np.convolve(in_contact, np.ones(kernel) / kernel, mode="valid") \
             if len(in_contact) >= kernel else in_contact
         drag_forces = force[phase == 2]
-        down = np.array([0.0, 0.0, r])
+        ball_to_contact = np.array([0.0, 0.0, r])
         return DragResult(
-            start=ball0 - down,
-            end=ball1 - down,
+            start=ball0 - ball_to_contact,
+            end=ball1 - ball_to_contact,
             max_normal_force=float(in_contact.max(initial=0.0)),
             completed=bool(contact),
             message="" if contact else (
@@ -704,6 +712,12 @@ class SimulatedWorkcell(hal.Workcell):
     """The protocol steps every simulated workcell shares. A subclass sets `self.cloth`
     (reset_flat(), health()), `self.operator` (a `CrumpleStyle`) and implements
     `pick_lift_drop(move)` and `slide_palms(gesture)`; `arm` is an `ImpedanceArm`."""
+
+    # Set by the subclass (declared here, not dataclass fields: this class is no dataclass).
+    arm: ImpedanceArm
+    cloth: Any  # the engine's cloth: params (ClothParams-like), reset_flat(), health()
+    operator: CrumpleStyle
+    config: Any  # the backend's config: crumple.palm_radius_m among its fields
 
     def make_flat(self) -> None:
         self.cloth.reset_flat()

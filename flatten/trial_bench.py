@@ -17,17 +17,13 @@ from typing import Any
 
 
 def bench_trial(argv: list[str]) -> Iterator[dict[str, Any]]:
-    from hydra import compose, initialize_config_dir
-
-    from flatten.config import CONF_DIR, TrialSpec
+    from flatten.config import compose_trial
     from flatten.provenance import git_state
-    from flatten.run import prevalidate, run_job
+    from flatten.run import check_run_keys, run_job
     from flatten.stage_clock import StageClock
 
-    prevalidate(list(argv))
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose("config", overrides=list(argv))
-    spec = TrialSpec.from_config(cfg)
+    cfg, spec = compose_trial(list(argv))
+    check_run_keys(cfg)
     clock = StageClock()
     with tempfile.TemporaryDirectory() as out:
         t0 = time.perf_counter()

@@ -46,10 +46,8 @@ class _KeepWrinkled:
 
 
 def bench_wrinkles(argv: list[str]) -> Iterator[dict[str, Any]]:
-    from hydra import compose, initialize_config_dir
-
     from backends.registry import make_workcell
-    from flatten.config import CONF_DIR, TrialSpec, check_choice
+    from flatten.config import check_choice, compose_trial
     from flatten.procedure import run_trial
 
     options, hydra_args = split_options(argv, ("operators", "trials", "first_trial", "out"))
@@ -61,15 +59,14 @@ def bench_wrinkles(argv: list[str]) -> Iterator[dict[str, Any]]:
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
     rows: list[list[np.ndarray]] = []
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        specs = {op: [TrialSpec.from_config(compose("config", overrides=[*hydra_args, f"operator={op}", f"trial={t}"]))
-                      for t in range(first, first + trials)] for op in operators}
+    specs = {op: [compose_trial([*hydra_args, f"operator={op}", f"trial={t}"])[1] for t in range(first, first + trials)]
+             for op in operators}
     for op, op_specs in specs.items():
         spec = op_specs[0]
         if spec.backend == "real":
             raise UsageError("the wrinkles bench needs a simulated backend (sapien or pybullet)")
         initial, shown = [], []
-        with make_workcell(spec.backend, spec.backend_config, spec.operator, spec.cloth) as cell:
+        with make_workcell(spec.backend, spec.backend_settings, spec.operator) as cell:
             for spec in op_specs:
                 keep = _KeepWrinkled()
                 result = run_trial(cell, _StopBeforeTheFirstDrag(), spec.protocol, spec.segment,

@@ -785,8 +785,7 @@ def test_a_rehearsal_says_in_one_line_when_the_envelope_refuses_the_views(sim, t
 
     cells = []
     monkeypatch.setattr("backends.real.workcell.make_real_workcell",
-                        lambda values, operator: cells.append(RealWorkcell(RealConfig.from_dict(values), operator))
-                        or cells[-1])
+                        lambda config, operator: cells.append(RealWorkcell(config, operator)) or cells[-1])
     with pytest.raises(CalibrationError) as err:
         calibrate.main([*rehearsal_overrides(sim.host), "calibration.tilt_deg=[40,44]", f"out={tmp_path / 'cal'}"])
     message = str(err.value)

@@ -17,7 +17,6 @@ from typing import Any
 import numpy as np
 
 from flatten import robot_model
-from flatten.cloth import ClothSpec
 from flatten.operators import (
     CrumpleStyle,
     PalmGesture,
@@ -133,6 +132,5 @@ class PyBulletWorkcell(SimulatedWorkcell):
         self.scene.close()
 
 
-def make_pybullet_workcell(values: dict[str, Any], operator: CrumpleStyle,
-                           cloth: ClothSpec | None = None) -> PyBulletWorkcell:
-    return PyBulletWorkcell(PyBulletConfig.from_dict(values, cloth), operator)
+def make_pybullet_workcell(config: PyBulletConfig, operator: CrumpleStyle) -> PyBulletWorkcell:
+    return PyBulletWorkcell(config, operator)

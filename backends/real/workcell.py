@@ -113,6 +113,5 @@ class RealWorkcell(Workcell):
             self.camera.close()
 
 
-def make_real_workcell(values: dict[str, Any], operator: CrumpleStyle, cloth: Any = None) -> RealWorkcell:
-    """The real cell (`cloth` is ignored: the cell has whatever cloth lies on its table)."""
-    return RealWorkcell(RealConfig.from_dict(values), operator)
+def make_real_workcell(config: RealConfig, operator: CrumpleStyle) -> RealWorkcell:
+    return RealWorkcell(config, operator)

@@ -16,7 +16,6 @@ import numpy as np
 from backends.warp_cloth.cloth import WarpCloth
 from backends.warp_cloth.params import Finger
 from flatten import robot_model
-from flatten.cloth import ClothSpec
 from flatten.hal import BackendError
 from flatten.operators import (
     CrumpleMotion,
@@ -166,5 +165,5 @@ def slide_palms(cloth: WarpCloth, gesture: PalmGesture, motion: CrumpleMotion, s
             return
 
 
-def make_sapien_workcell(values: dict[str, Any], operator: CrumpleStyle, cloth: ClothSpec | None = None) -> SapienWorkcell:
-    return SapienWorkcell(SapienConfig.from_dict(values, cloth), operator)
+def make_sapien_workcell(config: SapienConfig, operator: CrumpleStyle) -> SapienWorkcell:
+    return SapienWorkcell(config, operator)

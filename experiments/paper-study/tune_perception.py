@@ -50,17 +50,13 @@ def capture_states(backend: str, trials: range, cache: Path) -> dict[str, np.nda
     """The wrinkled cloth of every (operator, trial): image, depth, camera, mesh."""
     if cache.exists():
         return dict(np.load(cache))
-    from hydra import compose, initialize_config_dir
-
     from backends.registry import make_workcell
-    from flatten.config import CONF_DIR, TrialSpec
+    from flatten.config import compose_trial
 
     rows: dict[str, list] = {k: [] for k in ("rgb", "depth", "K", "base_T_cam", "vertices", "rest", "table_z", "label")}
     for operator in OPERATORS:
-        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-            specs = [TrialSpec.from_config(compose("config", overrides=[f"backend={backend}", f"operator={operator}",
-                                                                        f"trial={t}"])) for t in trials]
-        with make_workcell(backend, specs[0].backend_config, specs[0].operator, specs[0].cloth) as cell:
+        specs = [compose_trial([f"backend={backend}", f"operator={operator}", f"trial={t}"])[1] for t in trials]
+        with make_workcell(backend, specs[0].backend_settings, specs[0].operator) as cell:
             for spec in specs:
                 cell.make_flat()
                 cell.make_wrinkles(np.random.default_rng(spec.seed))
