@@ -28,6 +28,7 @@ from hydra import compose, initialize_config_dir
 import flatten.run
 from backends.real.camera import RealSenseCamera, intrinsics_from_realsense
 from backends.real.config import CameraConfig, RealConfig
+from backends.real.console import CellConsole, wrinkle_instructions
 from backends.real.drivers import (
     ArmDriver,
     ConnectionLost,
@@ -35,7 +36,6 @@ from backends.real.drivers import (
     Reading,
     Reflex,
 )
-from backends.real.operator import OperatorConsole, wrinkle_instructions
 from backends.real.safety import SafetyError
 from backends.real.workcell import NO_CALIBRATION, RealWorkcell
 from backends.registry import check_backend_config, make_workcell
@@ -396,12 +396,12 @@ def test_config_refuses_what_leaves_the_envelope(recording):
 
 def test_operator_prompts_wait_for_the_person_or_answer_themselves():
     out = io.StringIO()
-    OperatorConsole("ask", stdin=io.StringIO("\n"), stdout=out).confirm("lay the cloth flat")
+    CellConsole("ask", stdin=io.StringIO("\n"), stdout=out).confirm("lay the cloth flat")
     assert "lay the cloth flat" in out.getvalue() and "press Enter" in out.getvalue()
     with pytest.raises(hal.BackendError, match="backend.confirm=auto"):
-        OperatorConsole("ask", stdin=io.StringIO(""), stdout=io.StringIO()).confirm("step 1")
+        CellConsole("ask", stdin=io.StringIO(""), stdout=io.StringIO()).confirm("step 1")
     stdin = io.StringIO("never read\n")
-    OperatorConsole("auto", stdin=stdin, stdout=io.StringIO()).confirm("step 1")
+    CellConsole("auto", stdin=stdin, stdout=io.StringIO()).confirm("step 1")
     assert stdin.tell() == 0
     style = CrumpleStyle(name="alex", family="folds", picks=(2, 2))
     a = wrinkle_instructions(style, np.random.default_rng(3))

@@ -18,14 +18,14 @@ from flatten.hal import BackendError, Frame, Workcell
 from flatten.operators import CrumpleStyle
 
 from .config import RealConfig
-from .operator import OperatorConsole, wrinkle_instructions
+from .console import CellConsole, wrinkle_instructions
 
 NO_CALIBRATION = ("the real cell has no hand-eye calibration: pass calibration=file:DIR/hand_eye.yaml "
                   "(python -m flatten.calibrate backend=real) or set backend.robot.tool_T_cam to a nominal mounting")
 
 
 class RealWorkcell(Workcell):
-    def __init__(self, config: RealConfig, operator: CrumpleStyle, console: OperatorConsole | None = None) -> None:
+    def __init__(self, config: RealConfig, operator: CrumpleStyle, console: CellConsole | None = None) -> None:
         from .arm import RealArm
         from .camera import RealSenseCamera
         from .drivers import make_driver
@@ -33,7 +33,7 @@ class RealWorkcell(Workcell):
 
         self.config = config
         self.operator = operator
-        self.console = console or OperatorConsole(config.confirm)
+        self.console = console or CellConsole(config.confirm)
         self.rehearsal = None
         if config.camera.rehearsal:  # its frames are drawn from the arm's pose: the arm first
             from .rehearsal import RehearsalCamera

@@ -1,5 +1,6 @@
-"""The operator's steps on the real cell: prompts to the person at the cell, in the
-terminal. `backend.confirm=auto` answers them (unattended runs, recordings, tests)."""
+"""The cell console: the protocol's steps 1 and 3 on the real cell (lay the cloth flat, wrinkle
+it in the `operator=` style), as prompts in the terminal to the person at the cell.
+`backend.confirm=auto` answers them (unattended runs, recordings, tests)."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from flatten.operators import CrumpleStyle, PalmGesture, plan_wrinkles
 from .drivers import Interrupted
 
 
-class OperatorConsole:
+class CellConsole:
     def __init__(self, mode: str = "ask", stdin: TextIO | None = None, stdout: TextIO | None = None) -> None:
         self.mode = mode
         self.stdin = stdin or sys.stdin
