@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from flatten.hal import Intrinsics
 
 
-def pose(rotation: np.ndarray | None = None, translation: np.ndarray | None = None) -> np.ndarray:
+def pose(rotation: ArrayLike | None = None, translation: ArrayLike | None = None) -> np.ndarray:
     """4x4 pose from a 3x3 rotation and a 3-vector."""
     out = np.eye(4)
     if rotation is not None:

@@ -309,7 +309,7 @@ def _auto_mask(rgb: np.ndarray, params: SegmentParams) -> np.ndarray:
     window = np.ones((before + after + 1,) * 2, np.uint8)
     t = params.auto_threshold
     unsure = ((d2 > max(t - UNSURE, 0.0) ** 2) & (d2 < (t + UNSURE) ** 2)).view(np.uint8)
-    mixed = cv2.morphologyEx(decided, cv2.MORPH_GRADIENT, window, anchor=(before, before))
+    mixed: np.ndarray = cv2.morphologyEx(decided, cv2.MORPH_GRADIENT, window, anchor=(before, before))
     mixed |= cv2.dilate(unsure, window, anchor=(before, before))
     cells = np.flatnonzero(mixed)
     if len(cells) > MAX_BAND_SHARE * hc * wc:

@@ -373,8 +373,8 @@ class _Session:
         tool = reading.O_T_EE @ self.arm.EE_T_tool
         self.last_point = tool[:3, 3].copy()
         self.now = reading.robot_time_s
-        self.record.samples.append((self.arm.clock(reading), phase, *map(float, self.last_point),
-                                    max(float(reading.wrench[2]), 0.0)))
+        x, y, z = (float(v) for v in self.last_point)
+        self.record.samples.append((self.arm.clock(reading), phase, x, y, z, max(float(reading.wrench[2]), 0.0)))
 
     def _elapsed(self, start: float | None, ticks: int) -> float:
         """Seconds since `start` at the state the next target is for: on the robot's clock

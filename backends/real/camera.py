@@ -40,7 +40,7 @@ def intrinsics_from_realsense(intr: Any) -> Intrinsics:
     rs = import_realsense()
     model = intr.model
     coeffs = tuple(float(c) for c in intr.coeffs)
-    base = dict(width=int(intr.width), height=int(intr.height), fx=float(intr.fx), fy=float(intr.fy),
+    base: dict[str, Any] = dict(width=int(intr.width), height=int(intr.height), fx=float(intr.fx), fy=float(intr.fy),
                 cx=float(intr.ppx), cy=float(intr.ppy))
     name = str(model).split(".")[-1]
     if model == rs.distortion.none or not any(coeffs):
@@ -193,7 +193,8 @@ class RealSenseCamera(hal.Camera):
         self.playback = config.playback is not None and device is None
         self.align = rs.align(rs.stream.color)
         self.frames_read = 0
-        self.pipeline = self.player = None
+        self.pipeline: Any = None  # a live camera's rs.pipeline
+        self.player: _Streams | None = None  # a recording's or a given device's streams
         if self.playback or device is not None:
             try:
                 if device is None:
@@ -246,6 +247,7 @@ class RealSenseCamera(hal.Camera):
 
     def _next_live(self, not_before_ms: float | None):
         if self.pipeline is None:
+            assert self.player is not None  # a camera without a pipeline plays its own streams
             return self.player.next_frameset(not_before_ms)
         while True:
             ok, frames = self.pipeline.try_wait_for_frames(int(self.config.timeout_s * 1000))
@@ -264,6 +266,7 @@ class RealSenseCamera(hal.Camera):
         calibrated chain, from the pose the arm reports after the capture."""
         rs = self.rs
         if self.playback:
+            assert self.player is not None  # a playback has its streams
             frames = self.player.next_frameset()
             if frames is None:
                 raise BackendError(f"the recording {self.config.playback} has no more frames "
@@ -278,6 +281,7 @@ class RealSenseCamera(hal.Camera):
                 while self.pipeline.poll_for_frames():  # drop what queued up while the arm moved
                     pass
             else:
+                assert self.player is not None  # a camera without a pipeline plays its own streams
                 self.player.drop_queued()
             frames = self._next_live(requested_ms if self._global_time else None)
             if frames is None:

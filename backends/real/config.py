@@ -166,7 +166,7 @@ class RealConfig:
         """`cloth` (a simulator's ClothSpec) is not the real cell's to choose: whatever cloth
         lies on its table is the one (the registry hands every backend the same arguments)."""
         values = dict(values)
-        nested = {}
+        nested: dict[str, Any] = {}
         for key, target in (("robot", RobotConfig), ("press", PressConfig), ("safety", SafetyConfig),
                             ("camera", CameraConfig)):
             raw = dict(values.pop(key, None) or {})

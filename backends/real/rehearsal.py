@@ -68,7 +68,8 @@ def d435_intrinsics(config: CameraConfig) -> tuple[Intrinsics, Intrinsics]:
         known = ", ".join(f"{w}x{h}" for w, h in D435_COLOUR)
         raise ValueError(f"the rehearsal camera has the D435 profiles {known}; got backend.camera.width x height "
                          f"{config.width}x{config.height}")
-    return tuple(Intrinsics(config.width, config.height, *table[size]) for table in (D435_COLOUR, D435_DEPTH))
+    colour, depth = (Intrinsics(config.width, config.height, *table[size]) for table in (D435_COLOUR, D435_DEPTH))
+    return colour, depth
 
 
 def _rs_intrinsics(rs, intr: Intrinsics):

@@ -77,7 +77,7 @@ def _grid_constraints(n: int, h: float, p: ClothParams):
     """Distance constraints of an n x n grid, sorted into colours in which no vertex
     repeats (so each colour is one race-free parallel launch)."""
     idx = np.arange(n * n, dtype=np.int32).reshape(n, n)  # idx[row, col], x along col
-    groups: list[tuple[np.ndarray, np.ndarray, float, float]] = []
+    groups: list[tuple[np.ndarray, np.ndarray, float, float, float]] = []
 
     def add(a, b, rest, compliance, colour_of, compliance_c=None):
         for colour in (0, 1):
@@ -159,10 +159,10 @@ class WarpCloth:
         self._max_substeps = 0
         dev = self.device
         with wp.ScopedDevice(dev):
-            self._x = wp.array(self._rest, dtype=wp.vec3)
+            self._x: wp.array = wp.array(self._rest, dtype=wp.vec3)
             self._v = wp.zeros(n * n, dtype=wp.vec3)
             self._x_prev = wp.zeros(n * n, dtype=wp.vec3)
-            self._inv_m = wp.array((1.0 / mass).astype(np.float32), dtype=float)
+            self._inv_m: wp.array = wp.array((1.0 / mass).astype(np.float32), dtype=float)
             self._w = wp.zeros(n * n, dtype=float)
             self._pinched = wp.zeros(n * n, dtype=int)
             self._grabbed = wp.zeros(n * n, dtype=int)
@@ -170,14 +170,14 @@ class WarpCloth:
             self._depth_table = wp.zeros(n * n, dtype=float)
             self._depth_ball = wp.zeros(n * n, dtype=float)
             self._depth_self = wp.zeros(n * n, dtype=float)
-            self._ci = wp.array(ci, dtype=int)
-            self._cj = wp.array(cj, dtype=int)
-            self._crest = wp.array(rest, dtype=float)
-            self._crest_flat = wp.array(rest, dtype=float)
-            self._ccomp = wp.array(comp, dtype=float)
-            self._ccomp_c = wp.array(comp_c, dtype=float)
+            self._ci: wp.array = wp.array(ci, dtype=int)
+            self._cj: wp.array = wp.array(cj, dtype=int)
+            self._crest: wp.array = wp.array(rest, dtype=float)
+            self._crest_flat: wp.array = wp.array(rest, dtype=float)
+            self._ccomp: wp.array = wp.array(comp, dtype=float)
+            self._ccomp_c: wp.array = wp.array(comp_c, dtype=float)
             self._lam = wp.zeros(len(ci), dtype=float)
-            self._faces_wp = wp.array(self._faces, dtype=int)
+            self._faces_wp: wp.array = wp.array(self._faces, dtype=int)
             self._ball_v = wp.zeros(1, dtype=wp.vec3)
             self._ball_r = wp.ones(1, dtype=float)
             self._ball_on = wp.zeros(1, dtype=int)
@@ -198,15 +198,15 @@ class WarpCloth:
             self._tether_len = wp.zeros(n * n, dtype=float)
             self._pin_tether_to = wp.full(n * n, -1, dtype=int)
             self._pin_tether_len = wp.zeros(n * n, dtype=float)
-            self._rest_wp = wp.array(self._rest, dtype=wp.vec3)
-            self._texture = wp.array(texture, dtype=float)
+            self._rest_wp: wp.array = wp.array(self._rest, dtype=wp.vec3)
+            self._texture: wp.array = wp.array(texture, dtype=float)
             # a lower layer must be found under every upper vertex, wherever it sits in a cell
             self._support_radius = 0.75 * h
             self._support_reach = math.hypot(self._support_radius, 2.0 * params.self_collision_distance)
             self._hash = wp.HashGrid(64, 64, 16) if params.self_collision_distance > 0 else None
         self._grabbed_any = False
-        self._ball_c = None  # (max substeps,) trajectory of the ball centre, grown on demand
-        self._graphs: dict[int, object] = {}
+        self._ball_c: wp.array | None = None  # (max substeps,) trajectory of the ball centre, grown on demand
+        self._graphs: dict[int, wp.Graph] = {}
         self._fault: str | None = None
         self.sim_time = 0.0
 
@@ -359,6 +359,7 @@ class WarpCloth:
             self._ball_on.fill_(0)
         else:
             traj = finger.center[None, :] + finger.velocity[None, :] * (h * np.arange(1, n_sub + 1))[:, None]
+            assert self._ball_c is not None  # allocated by _ensure_capacity above
             self._ball_c[:n_sub].assign(traj.astype(np.float32))
             self._ball_v.assign(finger.velocity.astype(np.float32)[None, :])
             self._ball_r.fill_(float(finger.radius))
@@ -383,7 +384,7 @@ class WarpCloth:
             self._max_substeps = cap
             self._graphs.clear()
 
-    def _capture(self, n_sub: int):
+    def _capture(self, n_sub: int) -> wp.Graph | None:
         # Warp (>= 1.15) replays graphs in C++ on the CPU too: ~15 launches per substep cost
         # 6-16 us each from Python, far more than the 40x40 cloth's own work.
         if len(self._graphs) >= 8:  # callers alternating many dt values: keep memory bounded

@@ -168,7 +168,7 @@ class Finger:
 
     center: np.ndarray  # (3,) m
     radius: float  # m
-    velocity: np.ndarray = None  # (3,) m/s, zero when None
+    velocity: np.ndarray = None  # type: ignore[assignment]  # (3,) m/s, zero when None (an array after __post_init__)
     force: float | None = None  # N pressing the cloth onto the table; None: ClothParams.finger_force
 
     def __post_init__(self) -> None:

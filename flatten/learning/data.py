@@ -156,7 +156,7 @@ def _read_lerobot(root: Path) -> _Raw:
     episode_files = sorted((root / "meta" / "episodes").glob("chunk-*/file-*.parquet"))
     if not data_files or not episode_files:
         raise DatasetError(f"{root}: no data or meta/episodes parquet files")
-    table = {k: [] for k in ("action", "next.reward", "episode_index", "index")}
+    table: dict[str, list[Any]] = {k: [] for k in ("action", "next.reward", "episode_index", "index")}
     for f in data_files:
         t = pq.read_table(f).to_pydict()
         for k in table:
@@ -175,7 +175,7 @@ def _read_lerobot(root: Path) -> _Raw:
     video_cache: dict[Path, list[np.ndarray]] = {}
     episodes = []
     by_episode = {int(r["episode_index"]): r for r in rows}
-    for k, ep in enumerate(sorted(by_episode)):
+    for n, ep in enumerate(sorted(by_episode)):
         r = by_episode[ep]
         video = root / str(info.get("video_path", "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4")).format(
             video_key=IMAGE_KEY, chunk_index=int(r[f"videos/{IMAGE_KEY}/chunk_index"]),
@@ -189,7 +189,7 @@ def _read_lerobot(root: Path) -> _Raw:
             raise DatasetError(f"{video}: {len(frames)} frames, episode {ep} needs {first + b - a}")
         for j in range(b - a):
             images[a + j] = frames[first + j]
-        episode_index[a:b] = k
+        episode_index[a:b] = n
         episodes.append({"episode": ep, "frames": b - a} | {key: r[key] for key in EPISODE_KEYS if key in r})
     if any(im is None for im in images):
         raise DatasetError(f"{root}: some frames belong to no episode of meta/episodes")

@@ -69,6 +69,9 @@ class RotatedFCN(nn.Module):
     Input channels: RGB and cloth share in [0, 1], plus the rotated frame's own (x, y)
     coordinates (where a cell lies along the drag, relative to the image centre)."""
 
+    thetas: torch.Tensor  # buffers, registered in __init__
+    coords: torch.Tensor
+
     def __init__(self, config: NetConfig) -> None:
         super().__init__()
         self.config = config
@@ -90,7 +93,8 @@ class RotatedFCN(nn.Module):
         for m in self.modules():
             if isinstance(m, nn.Conv2d):
                 nn.init.kaiming_uniform_(m.weight, nonlinearity="relu", generator=generator)
-                nn.init.zeros_(m.bias)
+                if m.bias is not None:  # every Conv2d here has one
+                    nn.init.zeros_(m.bias)
 
     def _unet(self, x: torch.Tensor) -> torch.Tensor:
         e1 = self.enc1(x)

@@ -46,7 +46,7 @@ class SyntheticCamera(Camera):
     def capture(self) -> Frame:
         st = self.state
         s = st.size
-        wrinkles = ()
+        wrinkles: tuple[Wrinkles, ...] = ()
         if st.wrinkle > 0:
             wrinkles = (Wrinkles(center=(0.4 * s, 0.45 * s), radius=0.3 * s, direction=np.deg2rad(30), wavelength=24.0,
                                  amplitude=st.wrinkle),)
@@ -87,6 +87,8 @@ class SyntheticArm(Arm):
 
 class SyntheticWorkcell(Workcell):
     """`gain`: how much of the missing coverage a press-and-drag gives back."""
+
+    arm: SyntheticArm  # set in __init__ (no dataclass field: this class is no dataclass)
 
     def __init__(self, size: int = 240, seed: int = 0, gain: float = 0.45, wrinkled_scale: float = 0.8,
                  mesh: bool = True, mesh_n: int = 6) -> None:
