@@ -262,7 +262,7 @@ class Calibrator:
     board: Chessboard
     params: CalibrationParams = field(default_factory=CalibrationParams)
 
-    def collect(self, poses: list[np.ndarray], move_to: Callable[[np.ndarray], None],
+    def collect(self, poses: list[np.ndarray], move_to: Callable[[np.ndarray], object],
                 tool_pose: Callable[[], np.ndarray], capture: Callable[[], Frame]) -> list[BoardView]:
         views, missed = [], 0
         for target in poses:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import Protocol
 
 GRAVITY = 9.81  # m/s^2
 
@@ -118,7 +119,18 @@ class StackMotion:
     headroom_n: float  # friction the grip can still spend on pulling the cloth it drags
 
 
-def pressed_stack_motion(spec: ClothSpec, layers: int, force_n: float) -> StackMotion:
+class StackFrictions(Protocol):
+    """The coefficients pressed_stack_motion reads (a ClothSpec has them)."""
+
+    @property
+    def friction_table(self) -> float: ...
+    @property
+    def friction_cloth(self) -> float: ...
+    @property
+    def friction_finger(self) -> float: ...
+
+
+def pressed_stack_motion(spec: StackFrictions, layers: int, force_n: float) -> StackMotion:
     """Coulomb friction on a pressed stack: the interface with the lowest coefficient gives
     way first (finger-top layer, a cloth-cloth interface, or the bottom layer on the table).
     Every layer above it moves with the finger; below it nothing moves. The grip holds while

@@ -16,7 +16,7 @@ class HealthLimits:
 
 def cloth_fault(
     x: np.ndarray,
-    center_xy: np.ndarray,
+    center_xy: np.ndarray | tuple[float, float],
     table_z: float,
     edges: tuple[np.ndarray, np.ndarray],
     rest_length: np.ndarray | float,

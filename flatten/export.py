@@ -160,6 +160,8 @@ def write_video(path: Path, frames: Sequence[np.ndarray], fps: int, vcodec: str 
     h, w = frames[0].shape[:2]
     with av.open(str(path), "w") as container:
         stream = container.add_stream(vcodec, rate=fps)
+        if not isinstance(stream, av.VideoStream):
+            raise ValueError(f"write_video: {vcodec} is not a video codec")
         stream.width, stream.height, stream.pix_fmt = w, h, "yuv420p"
         stream.options = {"g": "2", "crf": "18"} if vcodec in ("libx264", "h264") else {"g": "2"}
         for i, rgb in enumerate(frames):

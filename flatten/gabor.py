@@ -130,6 +130,12 @@ def gabor_kernel(params: GaborParams, theta: float) -> np.ndarray:
     return envelope * carrier
 
 
+def bounding_box(mask: np.ndarray) -> tuple[int, int, int, int]:
+    """(x, y, w, h) of a bool or 0/1 uint8 mask's nonzero pixels, by cv2.boundingRect."""
+    x, y, w, h = cv2.boundingRect(mask.view(np.uint8))
+    return x, y, w, h
+
+
 @dataclass(frozen=True)
 class BlockGrid:
     """Block edges in pixels: block (i, j) spans rows v_edges[i]:v_edges[i+1] and
@@ -209,9 +215,9 @@ class FastGaborBank:
         self._transfers = np.stack(transfers).astype(np.complex64)
         # The windows use only the low columns of the half spectrum (|u| below about a
         # third of w / 2): the column FFTs of the others are skipped (see block_responses).
-        indices = np.stack(indices)
-        self._n_cols = int((indices % n_rfft).max()) + 1
-        self._indices = indices // n_rfft * self._n_cols + indices % n_rfft
+        index_table = np.stack(indices)
+        self._n_cols = int((index_table % n_rfft).max()) + 1
+        self._indices = index_table // n_rfft * self._n_cols + index_table % n_rfft
         self._conjugate = np.stack(conjugate)
         # ifft2 divides by mv*mu where the full-size inverse would divide by h*w.
         self._scale = (self.mv * self.mu) / (h * w)
@@ -271,7 +277,7 @@ class FastGaborBank:
         cloth_box: the mask's bounding box (x, y, w, h) as cv2.boundingRect gives it, passed
         when `gray` is zero outside it (as `prepare_gray` leaves it): the rows outside are not
         transformed. Without it the box is found, and every row is transformed."""
-        box = cloth_box if cloth_box is not None else cv2.boundingRect(mask.view(np.uint8))
+        box = cloth_box if cloth_box is not None else bounding_box(mask)
         # rfft2 = an rfft along the rows, then FFTs along the columns; only the columns the
         # windows use are transformed (the same numbers, about a third less work at 720x720).
         if cloth_box is None:

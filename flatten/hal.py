@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field, replace
-from typing import Any, ClassVar, Literal
+from typing import Any, ClassVar, Literal, Self
 
 import cv2
 import numpy as np
@@ -223,7 +223,7 @@ class Workcell(ABC):
     def close(self) -> None:  # noqa: B027 (optional: a workcell with nothing to release keeps it)
         """Release the simulator or the hardware."""
 
-    def __enter__(self) -> Workcell:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(self, *exc: object) -> None:

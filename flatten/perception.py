@@ -14,6 +14,7 @@ from flatten.gabor import (
     BlockGrid,
     FastGaborBank,
     GaborParams,
+    bounding_box,
     fast_bank,
     reference_block_responses,
 )
@@ -101,7 +102,8 @@ class WrinkleMap:
                 "no cloth found: no block is on the cloth; lower GaborParams.min_block_cloth "
                 "or GaborParams.block_size"
             )
-        return tuple(int(i) for i in np.unravel_index(np.argmax(masked), masked.shape))
+        row, col = np.unravel_index(np.argmax(masked), masked.shape)
+        return int(row), int(col)
 
     def ranked_blocks(self) -> list[tuple[int, int]]:
         """The on-cloth blocks, most wrinkled first (the first is `most_wrinkled()`)."""
@@ -146,7 +148,7 @@ def refine_direction(responses: np.ndarray, thetas: np.ndarray) -> np.ndarray:
 def prepare_gray(rgb: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """Luminance in [0, 1] minus the cloth's mean, with the table set to that mean so the
     table and the cloth's outline contribute as little as possible."""
-    return _prepare_gray(rgb, mask, cv2.boundingRect(mask.view(np.uint8)))
+    return _prepare_gray(rgb, mask, bounding_box(mask))
 
 
 def _prepare_gray(rgb: np.ndarray, mask: np.ndarray, box: tuple[int, int, int, int]) -> np.ndarray:
@@ -159,7 +161,8 @@ def _prepare_gray(rgb: np.ndarray, mask: np.ndarray, box: tuple[int, int, int, i
     cloth = mask[y : y + bh, x : x + bw].view(np.uint8)
     mean = cv2.mean(gray, cloth)[0]
     inside = centred[y : y + bh, x : x + bw]  # a view: cv2 writes into it
-    cv2.subtract(gray, mean, dst=inside, mask=cloth, dtype=cv2.CV_32F)  # the table stays 0
+    # the table stays 0; cv2's stubs want an array for src2, where cv2 takes the scalar too
+    cv2.subtract(gray, mean, dst=inside, mask=cloth, dtype=cv2.CV_32F)  # type: ignore[call-overload]
     inside *= np.float32(1 / 255)
     return centred
 
@@ -190,7 +193,7 @@ class WrinkleDetector:
         mask = segment_cloth(rgb, self.segment) if mask is None else check_mask(mask, shape)
         require_cloth(mask)
         grid, bank = self._bank(shape)
-        box = cv2.boundingRect(mask.view(np.uint8))
+        box = bounding_box(mask)
         gray = _prepare_gray(rgb, mask, box)
         summed = away_from_outline(mask, self.params.outline_margin_px) if self.params.exclude_outline else mask
         if reference:

@@ -27,7 +27,8 @@ class ProgressLines:
         self.label, self.max_steps = label, max_steps
         self.stream = stream if stream is not None else sys.stderr
         self._since = time.perf_counter()
-        self._full = self._last_r = None
+        self._full: float | None = None
+        self._last_r: float | None = None
 
     def _print(self, text: str) -> None:
         now = time.perf_counter()

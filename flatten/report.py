@@ -437,7 +437,7 @@ def plot_steps_histogram(trials: list[Trial], path: Path) -> None:
     ax.set_xticks(np.arange(len(bins) + 1), [str(b) for b in bins] + ["not flat"])
     ax.set_xlabel("steps to flatten (R > 0.99)")
     ax.set_ylabel("trials")
-    ax.yaxis.get_major_locator().set_params(integer=True)
+    ax.yaxis.get_major_locator().set_params(integer=True)  # type: ignore[call-arg]  # a linear axis's AutoLocator (a MaxNLocator) takes it
     ax.legend(frameon=False)
     ax.set_title("Steps required per method")
     fig.tight_layout()
@@ -474,7 +474,7 @@ def plot_coverage(trials: list[Trial], path: Path) -> None:
     ax.axhline(FLAT_THRESHOLD, color="0.4", lw=1, ls="--", label="R = 0.99")
     ax.set_xlabel("step")
     ax.set_ylabel("relative coverage R = F / C")
-    ax.xaxis.get_major_locator().set_params(integer=True)
+    ax.xaxis.get_major_locator().set_params(integer=True)  # type: ignore[call-arg]  # a linear axis's AutoLocator takes it
     ax.legend(frameon=False, loc="lower right")
     ax.set_title("Coverage per step (mean ± sd)")
     fig.tight_layout()

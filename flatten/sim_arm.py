@@ -167,7 +167,7 @@ def tuples(d: dict[str, Any]) -> dict[str, Any]:
     return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
 
 
-def backend_config_from(cls: type, values: dict[str, Any], nested: dict[str, type]) -> Any:
+def backend_config_from(cls: type[Any], values: dict[str, Any], nested: dict[str, type[Any]]) -> Any:
     """A backend's frozen config dataclass from its YAML dict: the `nested` groups (e.g.
     cloth, crumple) parsed into their own dataclasses first, every error one line."""
     values = dict(values)
@@ -198,7 +198,7 @@ def solver_params_from(cls: type[Any], spec: ClothSpec, solver: dict[str, Any], 
         raise UsageError(str(err).replace(f"{cls.__name__}.", "backend.solver.")) from None
 
 
-def simulated_config_from(cls: type, values: dict[str, Any], cloth: ClothSpec | None, params_cls: type,
+def simulated_config_from(cls: type[Any], values: dict[str, Any], cloth: ClothSpec | None, params_cls: type[Any],
                           physical: dict[str, str]) -> Any:
     """A simulated backend's config from its YAML dict: `crumple` parsed, and the `solver:`
     section with `cloth` (default: the towel) made into the engine's cloth parameters."""

@@ -9,6 +9,7 @@ motors are switched off once, in `BulletScene`). The contact with the table is B
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
@@ -18,7 +19,7 @@ from .scene import BulletScene
 
 # 4 mm/s: the creep once cost cloth time (the cloth is now frozen while the finger only moves
 # down, so 1 mm/s would cost arm steps only; kept so that the touch-down stays as it was).
-PRESS_DEFAULTS = {"touch_speed": 0.004}
+PRESS_DEFAULTS: dict[str, Any] = {"touch_speed": 0.004}
 
 
 class BulletArm(ImpedanceArm):

@@ -35,8 +35,8 @@ from __future__ import annotations
 import math
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 
@@ -67,6 +67,15 @@ def write_obj(path: Path, vertices: np.ndarray, faces: np.ndarray) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
+@dataclass(frozen=True)
+class _StackFrictions:
+    """The coefficients of the pressed-stack rule (flatten.cloth.StackFrictions)."""
+
+    friction_table: float
+    friction_cloth: float
+    friction_finger: float
+
+
 class BulletCloth:
     """The cloth world. `step(ball)` advances it one `dt` with the finger ball at `ball`
     (centre, m) and velocity; `grab` / `release` are the operator's hands."""
@@ -75,7 +84,7 @@ class BulletCloth:
                  table_x=(0.15, 0.95), table_y=(-0.5, 0.5), ball_radius: float = 0.0125) -> None:
         self.params = params
         # the coefficients of the pressed-stack rule (all of a ClothSpec it reads)
-        self._friction_spec = SimpleNamespace(friction_table=params.table_friction, friction_cloth=params.friction,
+        self._friction_spec = _StackFrictions(friction_table=params.table_friction, friction_cloth=params.friction,
                                               friction_finger=params.finger_friction)
         self.center_xy = (float(center_xy[0]), float(center_xy[1]))
         self.table_z = float(table_z)

@@ -54,7 +54,7 @@ def intrinsics_from_realsense(intr: Any) -> Intrinsics:
                          f"p2={coeffs[3]:g}) differs from OpenCV's Brown-Conrady; flatten.hal.Intrinsics cannot hold it")
     if model == rs.distortion.kannala_brandt4:
         if "kannala_brandt4" in get_args(hal.DistortionModel):
-            return Intrinsics(**base, model="kannala_brandt4", coeffs=coeffs[:4])  # type: ignore[arg-type]
+            return Intrinsics(**base, model="kannala_brandt4", coeffs=coeffs[:4])
         raise ValueError(f"RealSense distortion model {name} (fisheye) is not supported by flatten.hal.Intrinsics")
     raise ValueError(f"RealSense distortion model {name} is not supported by flatten.hal.Intrinsics")
 

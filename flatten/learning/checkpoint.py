@@ -58,7 +58,7 @@ def load_weights(net: RotatedFCN, path: Path) -> None:
         raise CheckpointError(f"{path}: its weights do not fit {ARCH} as configured ({first[:160]})") from None
 
 
-def load_network(out: Path) -> tuple[RotatedFCN, dict[str, Any]]:
+def load_network(out: Path | str) -> tuple[RotatedFCN, dict[str, Any]]:
     """The trained network of `out`, in eval mode, and its config."""
     out = Path(out)
     if not out.is_dir():

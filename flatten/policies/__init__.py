@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import fields
+from dataclasses import fields, is_dataclass
 from typing import Any
 
 from flatten.policies.base import Action, Observation, Policy, PolicyBase, Privileged, TrialStop
@@ -19,7 +19,7 @@ __all__ = ["Action", "Observation", "Policy", "PolicyBase", "Privileged", "Trial
            "policy_fields", "policy_names"]
 
 
-def _registry() -> dict[str, type]:
+def _registry() -> dict[str, type[Policy]]:
     return {"proposed": ProposedPolicy, "random": RandomPolicy, "heuristic": HeuristicPolicy,
             "oracle": OraclePolicy, "human": HumanPolicy, "replay": ReplayPolicy,
             "learned": LearnedPolicy}
@@ -35,14 +35,16 @@ def image_policy_names() -> list[str]:
     return sorted(name for name, cls in _registry().items() if cls.image_only)
 
 
-def policy_class(name: str) -> type | None:
+def policy_class(name: str) -> type[Policy] | None:
     return _registry().get(name)
 
 
 def policy_fields(name: str) -> set[str]:
     """The parameters the policy called `name` takes (empty for an unknown name)."""
     cls = _registry().get(name)
-    return {f.name for f in fields(cls) if f.init and f.name != "name"} if cls is not None else set()
+    if cls is None or not is_dataclass(cls):  # every method is a dataclass
+        return set()
+    return {f.name for f in fields(cls) if f.init and f.name != "name"}
 
 
 def make_policy(name: str, **params: Any) -> Policy:

@@ -128,8 +128,8 @@ def read_mcap(path: Path | str, decode: bool = True) -> McapLog:
     last_step, cut = None, 0
     for i, m in enumerate(messages):
         if m.topic == STEP_END:
-            step = m.data.get("step") if isinstance(m.data, dict) else json.loads(m.raw).get("step")
-            last_step, cut = int(step), i + 1
+            data = m.data if isinstance(m.data, dict) else json.loads(m.raw)
+            last_step, cut = int(data["step"]), i + 1
     dropped = 0
     if not complete:
         dropped = len(messages) - cut

@@ -36,6 +36,7 @@ import numpy as np
 import yaml
 from foxglove_schemas_protobuf.ArrowPrimitive_pb2 import ArrowPrimitive
 from foxglove_schemas_protobuf.CameraCalibration_pb2 import CameraCalibration
+from foxglove_schemas_protobuf.Color_pb2 import Color
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
@@ -72,7 +73,7 @@ JSON_SCHEMAS: dict[str, dict[str, Any]] = {
     "/trial/step_end": {"title": "flatten.StepEnd", "type": "object", "properties": {"step": {"type": "integer"}}},
     "/trial/result": {"title": "flatten.Result", "type": "object"},
 }
-PERSON_COLOR = dict(r=0.95, g=0.2, b=0.15, a=1.0)
+PERSON_COLOR = Color(r=0.95, g=0.2, b=0.15, a=1.0)
 
 
 def _stamp(ns: int) -> Timestamp:
@@ -95,9 +96,9 @@ def _quat_xyzw(R: np.ndarray) -> np.ndarray:
     else:
         s = 2.0 * np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
         q = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s]
-    q = np.array(q)
-    q /= np.linalg.norm(q)
-    return q if q[3] >= 0 else -q
+    quat = np.array(q)
+    quat /= np.linalg.norm(quat)
+    return quat if quat[3] >= 0 else -quat
 
 
 def _set_pose(pose: Any, T: np.ndarray) -> None:
@@ -210,7 +211,7 @@ class McapSink:
                 JointState(name=n, position=float(q)) for n, q in zip(c.joint_names, c.joint_positions)]), ns)
         entities = []
         if c.mesh_vertices is not None and c.mesh_faces is not None:
-            tri = TriangleListPrimitive(color=dict(r=0.15, g=0.3, b=0.85, a=1.0))
+            tri = TriangleListPrimitive(color=Color(r=0.15, g=0.3, b=0.85, a=1.0))
             tri.pose.orientation.w = 1.0
             for x, y, z in c.mesh_vertices.astype(float):
                 p = tri.points.add()
@@ -218,7 +219,7 @@ class McapSink:
             tri.indices.extend(c.mesh_faces.ravel().tolist())
             entities.append(SceneEntity(timestamp=_stamp(ns), frame_id="base", id="cloth", frame_locked=True, triangles=[tri]))
         if c.skeleton is not None:
-            line = LinePrimitive(type=LinePrimitive.LINE_STRIP, thickness=0.02, color=dict(r=0.8, g=0.8, b=0.8, a=1.0))
+            line = LinePrimitive(type=LinePrimitive.LINE_STRIP, thickness=0.02, color=Color(r=0.8, g=0.8, b=0.8, a=1.0))
             line.pose.orientation.w = 1.0
             for x, y, z in c.skeleton.astype(float):
                 p = line.points.add()
