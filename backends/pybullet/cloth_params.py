@@ -5,12 +5,11 @@ import here, so a config is checked without starting Bullet."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 from flatten.cloth import ClothSpec, bending_spring_stiffness
+from flatten.validation import check_numbers
 
 __all__ = ["BulletClothParams", "PHYSICAL_FIELDS", "bullet_friction"]
 
@@ -89,36 +88,16 @@ class BulletClothParams:
     max_stretch_ratio: float = 3.0  # edge length / rest length
 
     def __post_init__(self) -> None:
-        def fail(name: str, rule: str) -> None:
-            raise ValueError(f"BulletClothParams.{name} must be {rule}, got {getattr(self, name)!r}")
-
-        for f in fields(self):
-            val = getattr(self, f.name)
-            if f.name in ("use_face_contact", "use_self_collision"):
-                if not isinstance(val, bool):
-                    fail(f.name, "true or false")
-                continue
-            if f.name == "resolution":
-                if isinstance(val, bool) or not isinstance(val, (int, np.integer)):
-                    fail(f.name, "an int")
-                continue
-            if isinstance(val, bool) or not isinstance(val, (int, float, np.floating, np.integer)):
-                fail(f.name, "a number")
-            if not math.isfinite(float(val)):
-                fail(f.name, "finite")
+        fail = check_numbers(
+            self, ints=("resolution",), bools=("use_face_contact", "use_self_collision"),
+            positive=("size_m", "mass_kg", "spring_elastic_stiffness", "collision_margin", "thickness", "dt",
+                      "pinch_gap", "pinch_radius", "blowup_distance", "sink_tolerance"),
+            non_negative=("spring_bending_stiffness", "spring_damping_stiffness", "friction", "table_friction",
+                          "finger_friction", "settle_s", "pinch_layer", "rest_speed", "rest_s", "still_m"))
         if self.resolution < 2:
             fail("resolution", ">= 2")
         if self.resolution > 128:
             fail("resolution", "<= 128 (Bullet's cloth costs ~6 us per node and step)")
-        for name in ("size_m", "mass_kg", "spring_elastic_stiffness", "collision_margin", "thickness", "dt",
-                     "pinch_gap", "pinch_radius", "blowup_distance", "sink_tolerance"):
-            if getattr(self, name) <= 0:
-                fail(name, "> 0")
-        for name in ("spring_bending_stiffness", "spring_damping_stiffness", "friction", "table_friction",
-                     "finger_friction", "settle_s",
-                     "pinch_layer", "rest_speed", "rest_s", "still_m"):
-            if getattr(self, name) < 0:
-                fail(name, ">= 0")
         if self.dt > 1.0 / 200.0:
             fail("dt", "<= 1/200 s (Bullet's mass-spring cloth exploded at 1/120 s)")
         if self.max_stretch_ratio <= 1.0:

@@ -4,12 +4,13 @@ the mapping is written there), and the fingertip that drives it. No Warp import 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from flatten.cloth import ClothSpec, bending_spring_stiffness, bending_yield_slack
+from flatten.validation import check_numbers
 
 __all__ = ["ClothParams", "Finger", "PHYSICAL_FIELDS"]
 
@@ -85,19 +86,13 @@ class ClothParams:
     max_stretch_ratio: float = 2.5  # edge length / rest length before health() complains
 
     def __post_init__(self) -> None:
-        def fail(name: str, rule: str) -> None:
-            raise ValueError(f"ClothParams.{name} must be {rule}, got {getattr(self, name)!r}")
-
-        for f in fields(self):
-            val = getattr(self, f.name)
-            if f.name in ("resolution", "iterations", "self_collision_every"):
-                if isinstance(val, bool) or not isinstance(val, (int, np.integer)):
-                    fail(f.name, "an int")
-                continue
-            if isinstance(val, bool) or not isinstance(val, (int, float, np.floating, np.integer)):
-                fail(f.name, "a number")
-            if not math.isfinite(float(val)):
-                fail(f.name, "finite")
+        fail = check_numbers(
+            self, ints=("resolution", "iterations", "self_collision_every"),
+            positive=("size_m", "mass_kg", "thickness", "substep_dt", "pinch_gap", "max_speed", "blowup_distance",
+                      "sink_tolerance"),
+            non_negative=("stretch_compliance", "shear_compliance", "bend_compliance", "compression_compliance",
+                          "damping", "table_friction", "finger_friction", "self_friction", "skin_friction",
+                          "pinch_min_radius", "self_collision_distance", "finger_force"))
         if self.resolution < 2:
             fail("resolution", ">= 2")
         if self.resolution > 512:
@@ -106,15 +101,6 @@ class ClothParams:
             fail("iterations", ">= 1")
         if self.self_collision_every < 1:
             fail("self_collision_every", ">= 1")
-        for name in ("size_m", "mass_kg", "thickness", "substep_dt", "pinch_gap", "max_speed",
-                     "blowup_distance", "sink_tolerance"):
-            if getattr(self, name) <= 0:
-                fail(name, "> 0")
-        for name in ("stretch_compliance", "shear_compliance", "bend_compliance", "compression_compliance",
-                     "damping", "table_friction", "finger_friction", "self_friction", "skin_friction", "pinch_min_radius",
-                     "self_collision_distance", "finger_force"):
-            if getattr(self, name) < 0:
-                fail(name, ">= 0")
         if self.substep_dt > 0.01:
             fail("substep_dt", "<= 0.01 s (contacts and stiffness need small substeps)")
         if self.pinch_release_factor < 1.0:
