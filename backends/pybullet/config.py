@@ -9,9 +9,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
-from flatten import robot_model
+from backends.sim_scene import SimSceneConfig
 from flatten.cli import UsageError
 from flatten.cloth import ClothSpec
 from flatten.operators import CrumpleMotion
@@ -21,29 +19,17 @@ from .cloth_params import PHYSICAL_FIELDS, BulletClothParams
 
 
 @dataclass
-class SceneConfig:
+class SceneConfig(SimSceneConfig):
+    """The table, floor, camera and robot of both engines (SimSceneConfig), Bullet's step and
+    TinyRenderer's light."""
+
     timestep: float = 1.0 / 480.0  # arm physics step (the cloth steps at 1/240 s, every 2nd)
-    table_top_z: float = 0.0
-    table_x: tuple[float, float] = (0.15, 0.95)
-    table_y: tuple[float, float] = (-0.5, 0.5)
-    table_rgb: tuple[float, float, float] = (0.74, 0.73, 0.70)  # the SAPIEN table's grey
-    table_friction: float = 0.3  # ball on table
-    floor_z: float = -0.75
-    floor_rgb: tuple[float, float, float] = (0.30, 0.29, 0.28)
     # TinyRenderer light: direction the light travels (like SAPIEN's key light) and shading
     light_direction: tuple[float, float, float] = (0.45, 0.55, -0.62)
     light_rgb: tuple[float, float, float] = (1.0, 1.0, 1.0)
     ambient: float = 0.45
     diffuse: float = 0.55
     specular: float = 0.05
-    shadows: bool = True
-    width: int = 720
-    height: int = 720
-    fovy_deg: float = 60.0
-    near: float = 0.02
-    far: float = 4.0
-    robot_urdf: str | None = None  # default: robot_model.panda_finger_urdf()
-    q_init: np.ndarray = field(default_factory=lambda: robot_model.Q_READY.copy())
 
 
 @dataclass(frozen=True)

@@ -8,10 +8,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
+from backends.sim_scene import SimSceneConfig
 from backends.warp_cloth.params import PHYSICAL_FIELDS, ClothParams
-from flatten import robot_model
 from flatten.cli import UsageError
 from flatten.cloth import ClothSpec
 from flatten.operators import CrumpleMotion
@@ -19,16 +17,11 @@ from flatten.sim_arm import ArmConfig, PressDragConfig, check_override_keys, sim
 
 
 @dataclass
-class SceneConfig:
+class SceneConfig(SimSceneConfig):
+    """The table, floor, camera and robot of both engines (SimSceneConfig), PhysX's step
+    and SAPIEN's lights."""
+
     timestep: float = 1.0 / 500.0
-    # table: a box whose top face is at table_top_z, spanning table_x x table_y
-    table_top_z: float = 0.0
-    table_x: tuple[float, float] = (0.15, 0.95)
-    table_y: tuple[float, float] = (-0.5, 0.5)
-    table_rgb: tuple[float, float, float] = (0.74, 0.73, 0.70)  # pale, unsaturated grey
-    table_friction: float = 0.3  # ball on table (the cloth's friction lives in the cloth sim)
-    floor_z: float = -0.75
-    floor_rgb: tuple[float, float, float] = (0.30, 0.29, 0.28)
     # lights: ambient + a key light from an angle (shadows show wrinkles) + a weak fill
     ambient: tuple[float, float, float] = (0.18, 0.18, 0.18)
     # from the far side of the table (+x) so the arm's shadow falls behind the camera's view
@@ -36,16 +29,7 @@ class SceneConfig:
     key_rgb: tuple[float, float, float] = (2.6, 2.6, 2.5)
     fill_direction: tuple[float, float, float] = (-0.4, -0.2, -0.9)
     fill_rgb: tuple[float, float, float] = (0.35, 0.35, 0.4)
-    shadows: bool = True
     shadow_map_size: int = 2048
-    # eye-in-hand camera (mounted on the URDF link `camera_optical`)
-    width: int = 720
-    height: int = 720
-    fovy_deg: float = 60.0
-    near: float = 0.02
-    far: float = 4.0
-    robot_urdf: str | None = None  # default: robot_model.panda_finger_urdf()
-    q_init: np.ndarray = field(default_factory=lambda: robot_model.Q_READY.copy())
 
 
 @dataclass(frozen=True)
