@@ -12,7 +12,7 @@ shading in the TinyRenderer).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -34,8 +34,13 @@ from flatten.sim_arm import (
 from .cloth import BulletCloth
 from .config import PyBulletConfig
 
+if TYPE_CHECKING:
+    from .scene import BulletCamera
+
 
 class PyBulletWorkcell(SimulatedWorkcell):
+    camera: BulletCamera  # set in __init__ (the engine is imported there, not with this module)
+
     def __init__(self, config: PyBulletConfig, operator: CrumpleStyle) -> None:
         from .arm import PRESS_DEFAULTS, BulletArm
         from .scene import BulletCamera, BulletScene, SceneConfig

@@ -8,7 +8,7 @@ so the procedure ends the trial with what it recorded; `trouble_kind` names whic
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -24,7 +24,17 @@ NO_CALIBRATION = ("the real cell has no hand-eye calibration: pass calibration=f
                   "(python -m flatten.calibrate backend=real) or set backend.robot.tool_T_cam to a nominal mounting")
 
 
+if TYPE_CHECKING:
+    from .arm import RealArm
+    from .camera import RealSenseCamera
+    from .rehearsal import RehearsalCamera
+
+
 class RealWorkcell(Workcell):
+    # set in __init__ (the drivers are imported there, not with this module)
+    arm: RealArm
+    camera: RealSenseCamera | RehearsalCamera
+
     def __init__(self, config: RealConfig, operator: CrumpleStyle, console: CellConsole | None = None) -> None:
         from .arm import RealArm
         from .camera import RealSenseCamera
@@ -34,7 +44,8 @@ class RealWorkcell(Workcell):
         self.config = config
         self.operator = operator
         self.console = console or CellConsole(config.confirm)
-        self.rehearsal = None
+        self.rehearsal: RehearsalCamera | None = None
+        camera: RealSenseCamera | RehearsalCamera
         if config.camera.rehearsal:  # its frames are drawn from the arm's pose: the arm first
             from .rehearsal import RehearsalCamera
 
@@ -59,7 +70,7 @@ class RealWorkcell(Workcell):
         super().__init__(camera=camera, arm=arm, tool_T_cam=tool_T_cam, table_z=config.table_z, name="real")
 
     @property
-    def trouble_kind(self) -> str:
+    def trouble_kind(self) -> str:  # type: ignore[override]  # a ClassVar of Workcell; here it follows the trouble
         """The stop_reason prefix of the current trouble: hardware, safety or interrupted."""
         trouble = self.arm.trouble
         return trouble.kind if trouble is not None else "hardware"

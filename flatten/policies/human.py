@@ -70,6 +70,8 @@ class HumanPolicy(PolicyBase):
         if self._server is None:
             return None
         host, port = self._server.server_address[:2]
+        if isinstance(host, bytes):  # socketserver's type allows it; an IP server's host is a str
+            host = host.decode()
         return f"http://{f'[{host}]' if ':' in host else host}:{port}/?token={self._token}"
 
     def begin_trial(self, workcell: Any = None) -> None:

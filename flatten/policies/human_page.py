@@ -129,6 +129,7 @@ class Exchange:
         with self._cond:
             if not self.waiting or step != self.step:
                 return HTTPStatus.CONFLICT, f"step {step} is not waiting for a decision (now: step {self.step})"
+            assert self._rgb is not None  # ask() gave the image of the step that waits
             h, w = self._rgb.shape[:2]
             if not (0 <= p[0] < w and 0 <= p[1] < h):
                 return HTTPStatus.BAD_REQUEST, f"the operation point ({p[0]:g}, {p[1]:g}) is outside the {w}x{h} image"
