@@ -18,9 +18,11 @@ perceive: setup
 test: setup
 	$(PY) -m pytest -n 2 --dist loadgroup $(PYTEST_ARGS)
 
-# ruff with the rules of pyproject.toml's [tool.ruff], on the whole tree
+# ruff with the rules of pyproject.toml's [tool.ruff], on the whole tree; then mypy on the
+# files of [tool.mypy]
 lint: setup
 	$(PY) -m ruff check .
+	$(PY) -m mypy
 
 bench: setup
 	$(PY) -m flatten.bench perception

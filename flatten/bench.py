@@ -73,7 +73,7 @@ def bench_perception(frames: int = 50, reference_frames: int = 3, gabor: GaborPa
         if bgr is not None:  # (absent photographs are skipped)
             bgr = cv2.resize(bgr, (720, 720), interpolation=cv2.INTER_AREA) if bgr.shape[:2] != (720, 720) else bgr
             frames_in[name] = np.ascontiguousarray(bgr[..., ::-1])
-    rows = []
+    rows: list[dict[str, Any]] = []
     for source, rgb in frames_in.items():
         detector = WrinkleDetector(gabor, SegmentParams())
         mask = segment_cloth(rgb)

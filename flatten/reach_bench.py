@@ -31,7 +31,10 @@ def bench_reach(argv: list[str]) -> Iterator[dict[str, Any]]:
         raise UsageError("the reach bench needs a simulated backend (sapien or pybullet)")
     d = spec.protocol.drag_distance_m
     disc = None
+    from flatten.sim_arm import SimulatedWorkcell
+
     with make_workcell(spec.backend, spec.backend_settings, spec.operator) as cell:
+        assert isinstance(cell, SimulatedWorkcell)  # the simulated backends' (the real one is refused above)
         centre = np.array([*cell.config.cloth_center_xy, cell.table_z])
         for r in RINGS_M:
             refused = []  # directions (deg, 0 = +x away from the robot, 90 = its left)

@@ -15,7 +15,7 @@ import socket
 import sys
 from contextlib import nullcontext
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import cv2
 import hydra
@@ -84,7 +84,7 @@ def run_job(cfg: DictConfig, out_dir: Path, clock: StageClock | None = None) -> 
     policy = make_policy(spec.method, **spec.policy_params())
     overlays = Overlays()  # (the strip and the recorder show the same drawing of each decision)
     strip = StepStrip(overlays)
-    resolved = OmegaConf.to_container(cfg, resolve=True)
+    resolved = cast(dict[str, Any], OmegaConf.to_container(cfg, resolve=True))  # a DictConfig's: str keys
     identity = {
         "backend": spec.backend, "method": spec.method, "operator": spec.operator.name,
         "protocol": cfg.protocol.name, "trial": spec.trial, "seed": spec.seed,
@@ -236,6 +236,7 @@ def first_job(overrides: list[str]) -> list[str] | None:
     job = []
     for o in parsed:
         if not o.is_sweep_override():
+            assert o.input_line is not None  # parse_overrides keeps each override's text
             job.append(o.input_line)
             continue
         try:

@@ -65,7 +65,8 @@ def bench_wrinkles(argv: list[str]) -> Iterator[dict[str, Any]]:
         spec = op_specs[0]
         if spec.backend == "real":
             raise UsageError("the wrinkles bench needs a simulated backend (sapien or pybullet)")
-        initial, shown = [], []
+        initial: list[float] = []
+        shown: list[np.ndarray] = []
         with make_workcell(spec.backend, spec.backend_settings, spec.operator) as cell:
             for spec in op_specs:
                 keep = _KeepWrinkled()
