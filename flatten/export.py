@@ -53,7 +53,7 @@ QUANTILES = (0.01, 0.10, 0.50, 0.90, 0.99)
 
 @dataclass
 class Episode:
-    source: Path
+    source: Path | str  # where it came from (written as str)
     images: list[np.ndarray]
     state: np.ndarray  # (n, 9)
     action: np.ndarray  # (n, 10)

@@ -58,7 +58,7 @@ class RefusingArm:
 
 def refusing_cell(n: int) -> SyntheticWorkcell:
     cell = SyntheticWorkcell(gain=0.6)
-    cell.arm = RefusingArm(cell.arm, n)
+    cell.arm = RefusingArm(cell.arm, n)  # type: ignore[assignment]  # a proxy of the SyntheticArm (__getattr__)
     return cell
 
 

@@ -90,7 +90,8 @@ def flip_corner(cloth: BulletCloth) -> None:
     family's flip: lift 4 cm, carry along the diagonal, lay down, settle)."""
     cell = types.SimpleNamespace(config=types.SimpleNamespace(crumple=CrumpleMotion()), cloth=cloth,
                                  operator=CrumpleStyle(name="flip"), table_z=cloth.table_z)
-    PyBulletWorkcell.pick_lift_drop(cell, PickLiftDrop((0.0, 0.0), 0.04, (0.1, 0.1)))
+    # a stand-in cell: all that the gesture reads
+    PyBulletWorkcell.pick_lift_drop(cell, PickLiftDrop((0.0, 0.0), 0.04, (0.1, 0.1)))  # type: ignore[arg-type]
 
 
 def flipped_towel() -> BulletCloth:
@@ -251,7 +252,8 @@ def overlaps(cloth: BulletCloth) -> tuple[np.ndarray, np.ndarray]:
     d = np.hypot(x[:, None, 0] - x[None, :, 0], x[:, None, 1] - x[None, :, 1])
     apart = np.maximum(abs(rows[:, None] - rows[None, :]), abs(cols[:, None] - cols[None, :])) >= 3
     nearer = (rows + cols)[:, None] < (rows + cols)[None, :]
-    return np.nonzero((d < 0.5 * h) & apart & nearer)
+    i, j = np.nonzero((d < 0.5 * h) & apart & nearer)
+    return i, j
 
 
 def test_layers_never_pass_through_each_other():

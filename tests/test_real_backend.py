@@ -242,7 +242,10 @@ def home_first(host: str, recording: Path) -> np.ndarray:
     """Put the simulated arm at the observe pose (tests must not depend on their order);
     its joint angles once settled."""
     spec = TrialSpec.from_config(compose_config(*real_overrides(host, recording)))
+    from backends.real.arm import RealArm
+
     with make_workcell("real", spec.backend_config, spec.operator) as cell:
+        assert isinstance(cell.arm, RealArm)
         cell.arm.home()
         time.sleep(0.5)
         return cell.arm.q()

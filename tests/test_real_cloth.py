@@ -25,7 +25,9 @@ def photos(folder: str, pattern: str) -> list[Path]:
 
 
 def read_rgb(path: Path) -> np.ndarray:
-    return np.ascontiguousarray(cv2.imread(str(path), cv2.IMREAD_COLOR)[..., ::-1])
+    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    assert bgr is not None, f"cannot read {path}"
+    return np.ascontiguousarray(bgr[..., ::-1])
 
 
 def iou(a: np.ndarray, b: np.ndarray) -> float:
