@@ -264,12 +264,14 @@ def test_pybullet_config_errors_name_the_key():
         assert "\n" not in str(err.value)
 
 
-@pytest.mark.parametrize(("backend", "method"), [
-    ("sapien", "proposed"), ("sapien", "random"), ("sapien", "heuristic"),
-    ("pybullet", "proposed"), pytest.param("pybullet", "random", marks=slow),
-    pytest.param("pybullet", "heuristic", marks=slow)])
-def test_quick_trial_end_to_end(backend, method, tmp_path):
-    cfg = compose_config(backend, f"method={method}", "operator=gentle", "trial=1")
+# PyBullet's random and heuristic: one drag on the same wrinkled towel as proposed's (a drag
+# there costs ~45 s on a core; the steps after the first are the same path)
+@pytest.mark.parametrize(("backend", "method", "overrides"), [
+    ("sapien", "proposed", ()), ("sapien", "random", ()), ("sapien", "heuristic", ()),
+    ("pybullet", "proposed", ()), pytest.param("pybullet", "random", ("protocol.max_steps=1",), marks=slow),
+    pytest.param("pybullet", "heuristic", ("protocol.max_steps=1",), marks=slow)])
+def test_quick_trial_end_to_end(backend, method, overrides, tmp_path):
+    cfg = compose_config(backend, f"method={method}", "operator=gentle", "trial=1", *overrides)
     record = run_job(cfg, tmp_path)
     saved = json.loads((tmp_path / "results.json").read_text())
     print(f"{backend} {method}: {saved['steps']} steps, {saved['stop_reason']}, R {saved['relative_coverage']}, "
@@ -325,8 +327,10 @@ def test_cli_runs_a_trial_and_refuses_bad_input(tmp_path):
 
 
 def test_cli_runs_a_quick_trial_on_pybullet(tmp_path):
+    # the flat towel, one drag: the CLI's path into PyBullet (its wrinkling, ~60 s on a core, is
+    # run_job's, in test_quick_trial_end_to_end)
     done = run_cli(tmp_path, "backend=pybullet", "protocol=quick", "protocol.max_steps=1", "method=heuristic",
-                   "operator=gentle", "trial=0", f"hydra.run.dir={tmp_path / 'run'}")
+                   "operator=none", "protocol.stop_at_flat=false", "trial=0", f"hydra.run.dir={tmp_path / 'run'}")
     assert done.returncode == 0, done.stderr[-2000:]
     summary = json.loads(done.stdout.strip().splitlines()[-1])
     assert summary["backend"] == "pybullet" and (tmp_path / "run" / "results.json").is_file()
