@@ -187,14 +187,16 @@ class FlattenEnv(gymnasium.Env):
     # --- what the caller gets -----------------------------------------------------------
     def _observation(self) -> dict[str, np.ndarray]:
         assert self._frame is not None and self._mask is not None
-        return {"rgb": self._frame.rgb, "mask": self._mask.astype(np.uint8)}
+        # (new arrays every call: a refused drag returns the same view, and a caller may keep both)
+        return {"rgb": self._frame.rgb.copy(), "mask": self._mask.astype(np.uint8)}
 
     def _info(self, refusal: str | None = None) -> dict[str, Any]:
         frame = self._frame
         assert frame is not None
         info: dict[str, Any] = {
-            "depth": frame.depth, "intrinsics": frame.intrinsics, "base_T_cam": frame.base_T_cam,
-            "mask": self._mask, "R": self.relative_coverages[-1],
+            "depth": None if frame.depth is None else frame.depth.copy(), "intrinsics": frame.intrinsics,
+            "base_T_cam": frame.base_T_cam.copy(), "mask": None if self._mask is None else self._mask.copy(),
+            "R": self.relative_coverages[-1],
             "coverage": self.coverages[-1], "full_coverage": self.full_coverage, "steps": self.steps,
             "refused": tuple(self.refused), "refusal": refusal,
         }
