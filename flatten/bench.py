@@ -31,9 +31,9 @@ import cv2
 import numpy as np
 
 from flatten.cli import UsageError, dataclass_from, fail, parse_overrides, take_group
-from flatten.gabor import GaborParams
 from flatten.perception import WrinkleDetector
-from flatten.segmentation import SegmentParams, segment_cloth
+from flatten.perception.gabor import GaborParams
+from flatten.perception.segmentation import SegmentParams, segment_cloth
 from flatten.synthetic import example_scene, render
 
 

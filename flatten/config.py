@@ -15,9 +15,9 @@ from omegaconf import DictConfig, OmegaConf
 
 from flatten.cli import UsageError, dataclass_from
 from flatten.cloth import ClothSpec
-from flatten.gabor import GaborParams
 from flatten.operators import CrumpleStyle
-from flatten.segmentation import SegmentParams
+from flatten.perception.gabor import GaborParams
+from flatten.perception.segmentation import SegmentParams
 from flatten.trial import ProtocolParams
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"

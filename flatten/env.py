@@ -40,8 +40,8 @@ from flatten.geometry import depth_at, direction_to_base, pixel_to_base
 from flatten.hal import DragResult, Frame, Workcell
 from flatten.metrics import coverage, is_flat, relative_coverage
 from flatten.perception import NoClothError
+from flatten.perception.segmentation import SegmentParams, segment_cloth
 from flatten.policies.base import Action, Observation, Privileged
-from flatten.segmentation import SegmentParams, segment_cloth
 from flatten.trial import NoObserver, ProtocolParams, StepRecord, TrialObserver
 
 ENV_ID = "flatten/Flatten-v0"

@@ -7,7 +7,7 @@ from typing import Literal
 
 import numpy as np
 
-from flatten.segmentation import coverage_of
+from flatten.perception.segmentation import coverage_of
 
 Difficulty = Literal["easy", "hard"]
 FLAT_THRESHOLD = 0.99

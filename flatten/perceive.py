@@ -18,11 +18,11 @@ import cv2
 import numpy as np
 
 from flatten.cli import UsageError, dataclass_from, fail, parse_overrides, take_group
-from flatten.gabor import GaborParams
 from flatten.overlay import draw_overlay
 from flatten.perception import NoClothError, center_of_mass
+from flatten.perception.gabor import GaborParams
+from flatten.perception.segmentation import SegmentParams, coverage_of, segment_cloth
 from flatten.policies import Observation, image_policy_names, make_policy, policy_names
-from flatten.segmentation import SegmentParams, coverage_of, segment_cloth
 
 USAGE = ("usage: python -m flatten.perceive IMAGE [out=overlay.png] [method=proposed] [seed=0] [gabor.KEY=V] [segment.KEY=V] "
          "[method.params.KEY=V]")

@@ -15,8 +15,8 @@ from flatten.env import FlattenEnv, observation_for_policy
 from flatten.hal import BackendError, Workcell
 from flatten.metrics import is_flat
 from flatten.perception import NoClothError
+from flatten.perception.segmentation import SegmentParams
 from flatten.policies import Policy, TrialStop
-from flatten.segmentation import SegmentParams
 from flatten.trial import ProtocolParams, StepRecord, TrialObserver, TrialResult
 
 # (the trial's records live in flatten/trial.py; imported from here too by older callers)

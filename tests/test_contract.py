@@ -13,9 +13,9 @@ from backends.registry import make_workcell
 from flatten.config import compose_trial
 from flatten.env import FlattenEnv
 from flatten.hal import Frame, JointState, Workcell
+from flatten.perception.segmentation import SegmentParams
 from flatten.procedure import ProtocolParams
 from flatten.record.testing import SyntheticWorkcell
-from flatten.segmentation import SegmentParams
 
 WORKCELLS = ["synthetic", pytest.param("sapien", marks=pytest.mark.slow), pytest.param("pybullet", marks=pytest.mark.slow)]
 

@@ -11,9 +11,9 @@ from gymnasium.utils.env_checker import check_env
 
 from flatten.env import ENV_ID, FlattenEnv, action_from_array
 from flatten.hal import DragResult
+from flatten.perception.segmentation import SegmentParams
 from flatten.procedure import ProtocolParams, run_trial
 from flatten.record.testing import SyntheticWorkcell
-from flatten.segmentation import SegmentParams
 
 
 def synthetic_env(**protocol) -> FlattenEnv:

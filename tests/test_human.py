@@ -21,11 +21,11 @@ import numpy as np
 import pytest
 from conftest import REPO
 
+from flatten.perception.segmentation import SegmentParams
 from flatten.policies import Observation, TrialStop, make_policy
 from flatten.policies.human import HumanPolicy
 from flatten.procedure import ProtocolParams, run_trial
 from flatten.record.testing import SyntheticWorkcell
-from flatten.segmentation import SegmentParams
 from flatten.synthetic import example_scene, render
 
 CHROMIUM = Path("/usr/bin/chromium")

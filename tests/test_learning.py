@@ -19,11 +19,11 @@ from flatten.export import Episode, write_hdf5, write_lerobot  # noqa: E402
 from flatten.learning.data import load_samples  # noqa: E402
 from flatten.learning.model import NetConfig, RotatedFCN, rotate, rotate_points, to_tensors  # noqa: E402
 from flatten.learning.training import augment  # noqa: E402
+from flatten.perception.segmentation import SegmentParams, segment_cloth  # noqa: E402
 from flatten.policies import Observation, make_policy  # noqa: E402
 from flatten.procedure import ProtocolParams, run_trial  # noqa: E402
 from flatten.record import RecordConfig, Recorder, decode_jpeg, read_mcap  # noqa: E402
 from flatten.record.testing import SyntheticWorkcell  # noqa: E402
-from flatten.segmentation import SegmentParams, segment_cloth  # noqa: E402
 
 TINY = ["size=16", "directions=4", "width=4", "batch=4", "eval_every=2", "save_every=2"]
 

@@ -3,9 +3,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from flatten.gabor import GaborParams
 from flatten.perception import NoClothError, WrinkleDetector, away_from_outline, segment_cloth, wrinkle_map
-from flatten.segmentation import SegmentParams
+from flatten.perception.gabor import GaborParams
+from flatten.perception.segmentation import SegmentParams
 from flatten.synthetic import SyntheticScene, Wrinkles, example_scene, render
 
 

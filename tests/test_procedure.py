@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from flatten.perception.segmentation import SegmentParams
 from flatten.policies import make_policy
 from flatten.procedure import ProtocolParams, run_trial
 from flatten.record.testing import SyntheticWorkcell
 from flatten.report import Trial
-from flatten.segmentation import SegmentParams
 
 
 def trial(cell: SyntheticWorkcell, **protocol) -> object:

@@ -11,8 +11,8 @@ import pytest
 import yaml
 from conftest import REAL_CLOTH
 
+from flatten.perception.segmentation import segment_cloth
 from flatten.policies import Observation, make_policy
-from flatten.segmentation import segment_cloth
 
 pytestmark = [
     pytest.mark.realdata,

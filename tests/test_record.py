@@ -18,12 +18,12 @@ from conftest import REPO, synthetic_run
 from hydra import compose, initialize_config_dir
 
 from flatten.config import CONF_DIR
+from flatten.perception.segmentation import SegmentParams
 from flatten.policies import make_policy
 from flatten.procedure import ProtocolParams, run_trial
 from flatten.record import JsonDecoderFactory, RecordConfig, Recorder, decode_jpeg, read_mcap
 from flatten.record.rrd import rrd_column, rrd_rows
 from flatten.record.testing import SyntheticWorkcell
-from flatten.segmentation import SegmentParams
 
 FOXGLOVE = {
     "/camera/image": "foxglove.CompressedImage", "/camera/calibration": "foxglove.CameraCalibration",
@@ -181,7 +181,7 @@ KILLED_CHILD = textwrap.dedent("""
     from flatten.procedure import ProtocolParams, run_trial
     from flatten.record import RecordConfig, Recorder
     from flatten.record.testing import SyntheticWorkcell
-    from flatten.segmentation import SegmentParams
+    from flatten.perception.segmentation import SegmentParams
 
     class Stalls(PolicyBase):  # decides normally, then hangs in the middle of step 3
         name = "stalls"

@@ -10,10 +10,9 @@ import numpy as np
 import pytest
 from conftest import REAL_CLOTH
 
-from flatten import segmentation
-from flatten.gabor import BlockGrid, FastGaborBank, GaborParams, fast_bank
-from flatten.perception import WrinkleDetector, prepare_gray, wrinkle_map
-from flatten.segmentation import SegmentParams, segment_cloth
+from flatten.perception import WrinkleDetector, prepare_gray, segmentation, wrinkle_map
+from flatten.perception.gabor import BlockGrid, FastGaborBank, GaborParams, fast_bank
+from flatten.perception.segmentation import SegmentParams, segment_cloth
 from flatten.synthetic import SyntheticScene, Wrinkles, example_scene, render
 
 

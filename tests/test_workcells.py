@@ -27,10 +27,10 @@ from flatten.geometry import (
 )
 from flatten.metrics import coverage
 from flatten.operators import CrumpleStyle, PickLiftDrop
+from flatten.perception.segmentation import SegmentParams, segment_cloth
 from flatten.policies import make_policy
 from flatten.procedure import ProtocolParams, run_trial
 from flatten.run import run_job
-from flatten.segmentation import SegmentParams, segment_cloth
 
 STYLE = CrumpleStyle(name="test", family="folds", picks=(1, 1))
 BACKENDS = ["sapien", "pybullet"]

@@ -18,8 +18,8 @@ import numpy as np
 from flatten.overlay import draw_overlay
 from flatten.perceive import read_rgb
 from flatten.perception import NoClothError
+from flatten.perception.segmentation import SegmentParams, segment_cloth
 from flatten.policies import Observation, make_policy
-from flatten.segmentation import SegmentParams, segment_cloth
 
 REAL = Path(__file__).resolve().parents[3] / "shared" / "real-cloth"
 PHOTOS = ["towel-on-table/test_step_0_rgb.png", "towel-on-table/test_step_2_rgb.png", "clopema/cloC01158.png",

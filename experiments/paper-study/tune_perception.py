@@ -28,10 +28,10 @@ REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
 from flatten.cli import UsageError, fail
-from flatten.gabor import GaborParams
 from flatten.geometry import depth_at, direction_to_base, pixel_to_base
 from flatten.hal import Intrinsics
 from flatten.perception import NoClothError
+from flatten.perception.gabor import GaborParams
 from flatten.policies import Observation, make_policy
 from flatten.policies.oracle import ClothErrors, plan_drags
 

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from flatten.learning.frame import net_inputs
-from flatten.segmentation import SegmentParams, segment_cloth
+from flatten.perception.segmentation import SegmentParams, segment_cloth
 
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 IMAGE_KEY = "observation.image"

@@ -10,7 +10,7 @@ import numpy as np
 
 from flatten.images import check_mask, check_rgb
 from flatten.perception import require_cloth
-from flatten.segmentation import SegmentParams, segment_cloth
+from flatten.perception.segmentation import SegmentParams, segment_cloth
 
 
 @dataclass(frozen=True)

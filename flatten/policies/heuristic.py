@@ -9,8 +9,8 @@ import cv2
 import numpy as np
 
 from flatten.perception import center_of_mass
+from flatten.perception.segmentation import SegmentParams
 from flatten.policies.base import Action, Observation, PolicyBase, away_from, cloth_mask, nearest_cloth_pixel
-from flatten.segmentation import SegmentParams
 
 
 @dataclass

@@ -23,11 +23,11 @@ from typing import Any, ClassVar
 import numpy as np
 
 from flatten.cli import UsageError
-from flatten.gabor import GaborParams
 from flatten.perception import WrinkleDetector
+from flatten.perception.gabor import GaborParams
+from flatten.perception.segmentation import SegmentParams
 from flatten.policies.base import Action, Observation, PolicyBase, TrialStop
 from flatten.policies.human_page import PAGE, Exchange, PageServer, is_loopback
-from flatten.segmentation import SegmentParams
 
 
 @dataclass

@@ -19,8 +19,8 @@ from typing import Any
 import numpy as np
 
 from flatten.perception import center_of_mass
+from flatten.perception.segmentation import SegmentParams
 from flatten.policies.base import Action, Observation, PolicyBase, cloth_mask, nearest_cloth_pixel
-from flatten.segmentation import SegmentParams
 
 CANDIDATES = 256  # how far down its ranking the policy goes past refused points
 # A refused point rules out the cells within this many cells of it (~3 cm on SAPIEN's table at

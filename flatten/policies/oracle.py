@@ -19,8 +19,8 @@ from scipy.spatial import cKDTree
 
 from flatten.cli import UsageError
 from flatten.geometry import depth_at, invert, pixel_to_base, transform
+from flatten.perception.segmentation import SegmentParams
 from flatten.policies.base import Action, Observation, PolicyBase, TrialStop
-from flatten.segmentation import SegmentParams
 
 #: a vertex lower than a neighbour within COVER_RADIUS_M by more than this lies under a layer
 COVER_DROP_M = 0.002

@@ -7,10 +7,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from flatten.gabor import GaborParams
 from flatten.perception import WrinkleDetector, WrinkleMap
+from flatten.perception.gabor import GaborParams
+from flatten.perception.segmentation import SegmentParams
 from flatten.policies.base import Action, Observation, PolicyBase, nearest_cloth_pixel
-from flatten.segmentation import SegmentParams
 
 NEIGHBOURS = [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if (dr, dc) != (0, 0)]
 

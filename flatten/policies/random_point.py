@@ -7,8 +7,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flatten.perception import center_of_mass
+from flatten.perception.segmentation import SegmentParams
 from flatten.policies.base import Action, Observation, PolicyBase, away_from, cloth_mask
-from flatten.segmentation import SegmentParams
 
 
 @dataclass

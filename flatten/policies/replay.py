@@ -17,8 +17,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from flatten.perception.segmentation import SegmentParams
 from flatten.policies.base import Action, Observation, PolicyBase, TrialStop
-from flatten.segmentation import SegmentParams
 
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 # The export's action columns, for a dataset that does not name its own.

@@ -1,4 +1,5 @@
-"""The paper's perception: cloth mask, centre of mass, and the block Gabor wrinkle map.
+"""The wrinkle map: the cloth's centre of mass and each block's wrinkle magnitude and direction
+from the Gabor bank (the paper's perception, after the segmentation).
 
 Image coordinates everywhere: u right, v down, origin at the top-left pixel's centre.
 """
@@ -10,7 +11,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from flatten.gabor import (
+from flatten.images import check_mask, check_rgb
+from flatten.perception.gabor import (
     BlockGrid,
     FastGaborBank,
     GaborParams,
@@ -18,8 +20,7 @@ from flatten.gabor import (
     fast_bank,
     reference_block_responses,
 )
-from flatten.images import check_mask, check_rgb
-from flatten.segmentation import SegmentParams, coverage_of, segment_cloth
+from flatten.perception.segmentation import SegmentParams, coverage_of, segment_cloth
 
 __all__ = [
     "GaborParams",
