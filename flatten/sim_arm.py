@@ -45,20 +45,12 @@ from flatten.control import (
     pose_error,
 )
 from flatten.geometry import rot_z
+from flatten.motion import min_jerk
 from flatten.operators import CrumpleMotion, CrumpleStyle, PalmGesture, plan_wrinkles
 
 StepHook = Callable[[float, np.ndarray, np.ndarray], None]
 # Turns of the tool about the vertical a press may use, smallest first (the finger is round).
 PRESS_YAWS = (0.0, np.pi / 2, -np.pi / 2, np.pi)
-
-
-def min_jerk(tau: float) -> tuple[float, float, float]:
-    """s, ds/dtau, d2s/dtau2 of the minimum-jerk profile on tau in [0, 1]."""
-    tau = min(max(tau, 0.0), 1.0)
-    s = tau**3 * (10 - 15 * tau + 6 * tau**2)
-    ds = 30 * tau**2 * (1 - tau) ** 2
-    dds = 60 * tau * (1 - tau) * (1 - 2 * tau)
-    return s, ds, dds
 
 
 def look_down_pose(position, image_up=(1.0, 0.0, 0.0)) -> np.ndarray:

@@ -22,6 +22,7 @@ import numpy as np
 
 from flatten import hal, robot_model
 from flatten.geometry import invert
+from flatten.motion import min_jerk
 
 from .config import RealConfig
 from .drivers import ArmDriver, ConnectionLost, ImpedanceSession, Interrupted, Reading, Reflex
@@ -53,12 +54,6 @@ class MotionRecord:
 
 
 HOME_TOLERANCE_RAD = 0.003
-
-
-def _min_jerk(tau: float) -> tuple[float, float]:
-    """s and ds/dtau of the minimum-jerk profile."""
-    tau = min(max(tau, 0.0), 1.0)
-    return tau**3 * (10 - 15 * tau + 6 * tau**2), 30 * tau**2 * (1 - tau) ** 2
 
 
 class RealArm(hal.Arm):
@@ -398,7 +393,7 @@ class _Session:
         while tau < 1.0:
             ticks += 1
             tau = min(self._elapsed(start, ticks) / duration, 1.0)
-            s, ds = _min_jerk(tau)
+            s, ds, _ = min_jerk(tau)
             T = np.eye(4)
             T[:3, :3] = slerp(s).as_matrix()
             T[:3, 3] = T0[:3, 3] + s * (T1[:3, 3] - T0[:3, 3])

@@ -52,7 +52,7 @@ from google.protobuf.timestamp_pb2 import Timestamp
 from mcap.writer import CompressionType, Writer
 from mcap_protobuf.schema import register_schema
 
-from flatten.record.recorder import Capture, Decision
+from flatten.record.recorder import Capture, Decision, jsonable
 
 CHUNK_SIZE = 1 << 20  # a step's images are ~0.2-0.4 MB: one or two chunks a step
 PROFILE = ""
@@ -162,7 +162,7 @@ class McapSink:
         self._seq[topic] = seq + 1
         ns = self._ns(ns)
         self._w.add_message(channel_id=cid, log_time=ns, publish_time=ns, sequence=seq,
-                            data=json.dumps(data, separators=(",", ":"), default=_default).encode())
+                            data=json.dumps(data, separators=(",", ":"), default=jsonable).encode())
 
     # --- sink ----------------------------------------------------------------------------
     def start(self, meta: dict[str, Any], config: dict[str, Any] | None) -> None:
@@ -275,14 +275,6 @@ class McapSink:
             self._w.finish()
         finally:
             self._file.close()
-
-
-def _default(v: Any) -> Any:
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, np.generic):
-        return v.item()
-    return str(v)
 
 
 def _mcap_version() -> str:

@@ -80,7 +80,7 @@ class Decision:
     after: Capture | None = None  # the capture of the state this action led to
 
     def info(self) -> dict[str, Any]:
-        extra = {k: _jsonable(v) for k, v in self.action.info.items()
+        extra = {k: jsonable(v) for k, v in self.action.info.items()
                  if k not in ("wrinkle_map", "mask") and _is_small(v)}
         return asdict(self.record) | {
             "decided_on_frame": self.decided_on.index, "decided_on_stamp": self.decided_on.stamp,
@@ -318,14 +318,18 @@ def _is_small(v: Any) -> bool:
     return isinstance(v, np.generic)
 
 
-def _jsonable(v: Any) -> Any:
+def jsonable(v: Any) -> Any:
+    """`v` as JSON can write it: numpy arrays and scalars as lists and numbers, tuples as lists,
+    what JSON has no form for as its text (also `json.dumps`' `default` for the MCAP sink)."""
     if isinstance(v, np.ndarray):
         return v.tolist()
     if isinstance(v, np.generic):
         return v.item()
     if isinstance(v, (tuple, list)):
-        return [_jsonable(x) for x in v]
-    return v
+        return [jsonable(x) for x in v]
+    if v is None or isinstance(v, (str, int, float, bool, dict)):
+        return v
+    return str(v)
 
 
 __all__ = ["Capture", "Decision", "Observers", "Recorder", "Overlays", "decode_jpeg", "encode_jpeg",
