@@ -24,6 +24,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
 from backends.registry import make_workcell
+from flatten.benchmarks.stage_clock import StageClock
 from flatten.cli import UsageError, fail
 from flatten.config import CONF_DIR, GROUPS, TrialSpec, check_choice, compose_trial
 from flatten.hal import BackendError, Frame
@@ -34,7 +35,6 @@ from flatten.progress import ProgressLines
 from flatten.provenance import provenance
 from flatten.record import Observers, RecordConfig, Recorder
 from flatten.record.recorder import Overlays
-from flatten.stage_clock import StageClock
 from flatten.trial import StepRecord
 
 # Keys of the config that do not change a trial's outcome: a finished trial is not redone

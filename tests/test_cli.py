@@ -65,7 +65,7 @@ def test_stage_clock_counts_each_second_once_in_the_innermost_stage():
     counts for itself only, so the stages add up to the wall time."""
     import time
 
-    from flatten.stage_clock import StageClock
+    from flatten.benchmarks.stage_clock import StageClock
 
     class Cloth:
         def step(self):

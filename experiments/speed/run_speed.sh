@@ -4,7 +4,7 @@
 # (run it on a quiet machine: the figures are wall seconds), then the README's table:
 #   bash experiments/speed/run_speed.sh
 # The `before-1393ba3` files are the same bench run on commit 1393ba3 (before issue 17), with
-# flatten/stage_clock.py, flatten/trial_bench.py, flatten/bench.py and run_job's `clock`
+# flatten/benchmarks/stage_clock.py, flatten/benchmarks/trial.py, flatten/bench.py and run_job's `clock`
 # argument copied into that checkout.
 set -euo pipefail
 cd "$(dirname "$0")/../.."

@@ -13,7 +13,7 @@ import json
 import sys
 from pathlib import Path
 
-from flatten.stage_clock import STAGES
+from flatten.benchmarks.stage_clock import STAGES
 
 BEGIN, END = "<!-- speed:begin -->", "<!-- speed:end -->"
 

@@ -18,9 +18,9 @@ from typing import Any
 import cv2
 import numpy as np
 
+from flatten.benchmarks.methods import count_option, split_options
 from flatten.cli import UsageError
 from flatten.hal import Frame
-from flatten.method_bench import count_option, split_options
 from flatten.policies import Action, Observation, PolicyBase, TrialStop
 
 

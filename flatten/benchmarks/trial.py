@@ -2,7 +2,7 @@
 
 One seeded paper trial (the default config: proposed, moderate, trial 0, protocol=paper, with
 its recordings), run as `python -m flatten.run` runs it, and where its wall time went, one
-JSON line a stage (flatten/stage_clock.py; exclusive time, adding up to the trial's wall time)
+JSON line a stage (flatten/benchmarks/stage_clock.py; exclusive time, adding up to the trial's wall time)
 and one with the trial's figures. `protocol.stop_at_flat=false` gives a fixed 20-drag trial
 whatever the method does, which makes two runs comparable.
 """
@@ -17,10 +17,10 @@ from typing import Any
 
 
 def bench_trial(argv: list[str]) -> Iterator[dict[str, Any]]:
+    from flatten.benchmarks.stage_clock import StageClock
     from flatten.config import compose_trial
     from flatten.provenance import git_state
     from flatten.run import check_run_keys, run_job
-    from flatten.stage_clock import StageClock
 
     cfg, spec = compose_trial(list(argv))
     check_run_keys(cfg)
