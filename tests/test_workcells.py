@@ -334,6 +334,7 @@ def test_cli_runs_a_quick_trial_on_pybullet(tmp_path):
     assert done.returncode == 0, done.stderr[-2000:]
     summary = json.loads(done.stdout.strip().splitlines()[-1])
     assert summary["backend"] == "pybullet" and (tmp_path / "run" / "results.json").is_file()
+    assert (summary["steps"], summary["stop_reason"]) == (1, "max_steps")  # the one drag was made
     done = run_cli(tmp_path, "backend=pybullet", "cloth.friction_table=-1", timeout=120)
     assert done.returncode == 2
     assert "cloth.friction_table = -1 is outside what real cloth is" in done.stderr

@@ -22,20 +22,18 @@ DIRECTIONS = 24
 
 
 def bench_reach(argv: list[str]) -> Iterator[dict[str, Any]]:
-    from backends.registry import make_workcell
+    from backends.registry import backend_spec, make_workcell, simulated_backends
     from flatten.cli import UsageError
     from flatten.config import compose_trial
 
     _, spec = compose_trial(list(argv))
-    if spec.backend == "real":
-        raise UsageError("the reach bench needs a simulated backend (sapien or pybullet)")
+    if not backend_spec(spec.backend).simulated:
+        raise UsageError(f"the reach bench needs a simulated backend ({' or '.join(simulated_backends())})")
     d = spec.protocol.drag_distance_m
     disc = None
-    from flatten.sim_arm import SimulatedWorkcell
-
     with make_workcell(spec.backend, spec.backend_settings, spec.operator) as cell:
-        assert isinstance(cell, SimulatedWorkcell)  # the simulated backends' (the real one is refused above)
-        centre = np.array([*cell.config.cloth_center_xy, cell.table_z])
+        # where the simulated cell lays the flat towel (its typed config says)
+        centre = np.array([*spec.backend_settings.cloth_center_xy, cell.table_z])
         for r in RINGS_M:
             refused = []  # directions (deg, 0 = +x away from the robot, 90 = its left)
             for k in range(DIRECTIONS):
