@@ -395,7 +395,8 @@ class _Session:
             tau = min(self._elapsed(start, ticks) / duration, 1.0)
             s, ds, _ = min_jerk(tau)
             T = np.eye(4)
-            T[:3, :3] = slerp(s).as_matrix()
+            # (the profile's polynomial overshoots 1 by ~1e-15 just short of tau = 1; Slerp refuses that)
+            T[:3, :3] = slerp(min(s, 1.0)).as_matrix()
             T[:3, 3] = T0[:3, 3] + s * (T1[:3, 3] - T0[:3, 3])
             rate = ds / duration  # ds/dt
             self._tick(T, phase, np.r_[rate * (T1[:3, 3] - T0[:3, 3]), rate * rotvec])
