@@ -1,4 +1,4 @@
-"""The motion profile both arms follow, the simulated (flatten/sim_arm.py) and the real one
+"""The motion profile both arms follow, the simulated (backends/sim/arm.py) and the real one
 (backends/real/arm.py), so a path takes the same shape in simulation and at the cell."""
 
 from __future__ import annotations

@@ -69,7 +69,7 @@ if [ ! -f "$STAMP" ] || [ "$(cat "$STAMP")" != "$want" ]; then
 fi
 
 # --- the LeRobot ecosystem's own tools, in an environment of their own -------------
-# tests/test_export.py reads the exports with PyPI's LeRobotDataset and runs lerobot-doctor
+# tests/record/test_export.py reads the exports with PyPI's LeRobotDataset and runs lerobot-doctor
 # on them; lerobot-dataset pins av < 16 and opencv-python-headless, which .venv/ cannot share
 # (scripts/lerobot-requirements.txt says more). 6.3 GB, ~3 min the first time.
 LEROBOT_VENV=.venv-lerobot

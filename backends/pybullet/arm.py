@@ -1,4 +1,4 @@
-"""The simulated Panda + finger in PyBullet: the physics adapter of `flatten.sim_arm.ImpedanceArm`
+"""The simulated Panda + finger in PyBullet: the physics adapter of `backends.sim.arm.ImpedanceArm`
 (the shared impedance control, motions and press_drag).
 
 Every physics step: read q, qdot from Bullet -> the controller's torque ->
@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from flatten.sim_arm import ArmConfig, ImpedanceArm, PressDragConfig
+from backends.sim.arm import ArmConfig, ImpedanceArm, PressDragConfig
 
 from .scene import BulletScene
 

@@ -40,8 +40,8 @@ from pathlib import Path
 
 import numpy as np
 
+from backends.sim.cloth_health import HealthLimits, cloth_fault
 from flatten.cloth import ClothSpec, pressed_stack_motion
-from flatten.cloth_health import HealthLimits, cloth_fault
 from flatten.operators import CrumpleMotion, PalmGesture, grasped_vertices, palm_path
 
 from ._quiet import connect, p

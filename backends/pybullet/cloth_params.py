@@ -37,7 +37,7 @@ FOLD_BENDING_SCALE = 1.0 / 64.0
 # Bullet's cloth-table contact breaks away at this many times the friction it slides with, by
 # areal density (kg/m2): measured with gravity tilted under a flat 25 x 25 cloth of 0.35 m (1 s
 # at each tilt, bisected) at a sliding coefficient of 0.09; 2.70 at 0.26 for 0.40 kg/m2.
-# tests/test_pybullet_towel.py measures it again for the towel.
+# tests/backends/test_pybullet_towel.py measures it again for the towel.
 STATIC_GAIN_BY_DENSITY = ((0.15, 3.20), (0.40, 2.82), (1.00, 2.45))
 
 

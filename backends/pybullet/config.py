@@ -1,6 +1,6 @@
 """Everything the PyBullet workcell can be told, checked without starting Bullet:
 `PyBulletConfig` (conf/backend/pybullet.yaml) with its scene (`SceneConfig`), the arm and the
-press (flatten/sim_arm.py's ArmConfig and PressDragConfig) and Bullet's cloth settings
+press (backends/sim/arm.py's ArmConfig and PressDragConfig) and Bullet's cloth settings
 (cloth_params.py BulletClothParams, derived from the physical cloth=...)."""
 
 from __future__ import annotations
@@ -9,11 +9,11 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from backends.sim.arm import ArmConfig, PressDragConfig, check_override_keys, simulated_config_from
 from backends.sim_scene import SimSceneConfig
 from flatten.cli import UsageError
 from flatten.cloth import ClothSpec
 from flatten.operators import CrumpleMotion
-from flatten.sim_arm import ArmConfig, PressDragConfig, check_override_keys, simulated_config_from
 
 from .cloth_params import PHYSICAL_FIELDS, BulletClothParams
 

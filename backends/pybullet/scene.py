@@ -10,7 +10,7 @@ from the projection matrix: fy = P11 H / 2, fx = P00 W / 2, and the principal po
 (W/2, H/2 - 1): TinyRenderer samples each pixel at its corner, not its centre, and flips
 the rows, so its image sits half a pixel right and half a pixel up of the centre-sampled
 pinhole (measured with markers and the chessboard's outline, at 720x720, 640x480 and
-641x481; tests/test_pybullet_calibration.py checks it).
+641x481; tests/backends/test_pybullet_calibration.py checks it).
 """
 
 from __future__ import annotations

@@ -16,6 +16,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from backends.sim.arm import (
+    ArmConfig,
+    PressDragConfig,
+    SimulatedWorkcell,
+    tuples,
+)
 from flatten import robot_model
 from flatten.operators import (
     CrumpleStyle,
@@ -23,12 +29,6 @@ from flatten.operators import (
     PickLiftDrop,
     grasped_vertices,
     pick_lift_drop_path,
-)
-from flatten.sim_arm import (
-    ArmConfig,
-    PressDragConfig,
-    SimulatedWorkcell,
-    tuples,
 )
 
 from .cloth import BulletCloth

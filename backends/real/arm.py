@@ -74,7 +74,7 @@ class RealArm(hal.Arm):
         self._t0 = time.perf_counter()
         self._robot_t0 = reading.robot_time_s
         self._observe_checked = False
-        self._model: Any = None  # flatten.control.ArmModel, built when a recording first asks for the joints
+        self._model: Any = None  # backends.sim.control.ArmModel, built when a recording first asks for the joints
         if not self.dry_run:
             driver.set_collision(r.collision_torque_nm, r.collision_force_n)
 
@@ -92,7 +92,7 @@ class RealArm(hal.Arm):
         return self.driver.read().q
 
     def joint_state(self) -> hal.JointState:
-        from flatten.control import ArmModel
+        from backends.sim.control import ArmModel
 
         if self._model is None:
             self._model = ArmModel(robot_model.panda_finger_urdf(), robot_model.TOOL_FRAME)
@@ -133,7 +133,7 @@ class RealArm(hal.Arm):
 
     def observe_tool_pose(self) -> np.ndarray:
         """base_T_tool at the observe configuration, by forward kinematics."""
-        from flatten.control import ArmModel
+        from backends.sim.control import ArmModel
 
         model = ArmModel(robot_model.panda_finger_urdf(), robot_model.TOOL_FRAME)
         return model.fk(self.observe_q, robot_model.FLANGE_FRAME) @ self.flange_T_tool

@@ -1,6 +1,6 @@
 """Everything the SAPIEN workcell can be told, checked without starting SAPIEN or Warp:
 `SapienConfig` (conf/backend/sapien.yaml) with its scene (`SceneConfig`), the arm and the press
-(flatten/sim_arm.py's ArmConfig and PressDragConfig) and the Warp cloth's own settings
+(backends/sim/arm.py's ArmConfig and PressDragConfig) and the Warp cloth's own settings
 (backends/warp_cloth/params.py ClothParams, derived from the physical cloth=...)."""
 
 from __future__ import annotations
@@ -8,12 +8,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from backends.sim.arm import ArmConfig, PressDragConfig, check_override_keys, simulated_config_from
 from backends.sim_scene import SimSceneConfig
 from backends.warp_cloth.params import PHYSICAL_FIELDS, ClothParams
 from flatten.cli import UsageError
 from flatten.cloth import ClothSpec
 from flatten.operators import CrumpleMotion
-from flatten.sim_arm import ArmConfig, PressDragConfig, check_override_keys, simulated_config_from
 
 
 @dataclass

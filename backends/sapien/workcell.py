@@ -13,6 +13,12 @@ from typing import Any
 
 import numpy as np
 
+from backends.sim.arm import (
+    ArmConfig,
+    PressDragConfig,
+    SimulatedWorkcell,
+    tuples,
+)
 from backends.warp_cloth.cloth import WarpCloth
 from backends.warp_cloth.params import Finger
 from flatten import robot_model
@@ -25,12 +31,6 @@ from flatten.operators import (
     grasped_vertices,
     palm_path,
     pick_lift_drop_path,
-)
-from flatten.sim_arm import (
-    ArmConfig,
-    PressDragConfig,
-    SimulatedWorkcell,
-    tuples,
 )
 
 from .config import SapienConfig

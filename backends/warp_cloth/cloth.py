@@ -11,7 +11,7 @@ import tempfile
 import numpy as np
 import warp as wp
 
-from flatten.cloth_health import HealthLimits, cloth_fault
+from backends.sim.cloth_health import HealthLimits, cloth_fault
 
 from . import kernels as kernels_module
 from .kernels import (

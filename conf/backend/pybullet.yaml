@@ -30,10 +30,10 @@ scene:                       # backends/pybullet/scene.py SceneConfig
   height: 720
   fovy_deg: 60.0
   shadows: true
-arm:                         # flatten/sim_arm.py ArmConfig
+arm:                         # backends/sim/arm.py ArmConfig
   observe_height: 0.6       # m: a 0.69 m wide view, so a cloth that slid stays in it
   move_speed: 0.5            # m/s: free-space moves (approach, return to observe) off the cloth
-press:                       # flatten/sim_arm.py PressDragConfig (defaults: backends/pybullet/arm.py PRESS_DEFAULTS)
+press:                       # backends/sim/arm.py PressDragConfig (defaults: backends/pybullet/arm.py PRESS_DEFAULTS)
   press_force: 4.0
   drag_speed: 0.05
   touch_speed: 0.004

@@ -15,9 +15,9 @@ scene:                       # backends/sapien/scene.py SceneConfig
   height: 720
   fovy_deg: 60.0
   shadows: true
-arm:                         # flatten/sim_arm.py ArmConfig
+arm:                         # backends/sim/arm.py ArmConfig
   observe_height: 0.6       # m: a 0.69 m wide view, so a cloth that slid stays in it
   move_speed: 0.25
-press:                       # flatten/sim_arm.py PressDragConfig
+press:                       # backends/sim/arm.py PressDragConfig
   press_force: 4.0
   drag_speed: 0.05

@@ -36,7 +36,7 @@ from flatten.operators import (  # noqa: E402
 SPEC = ClothSpec()
 WEIGHT = SPEC.weight_n  # 0.48 N
 TABLE_PULL = SPEC.friction_table * WEIGHT  # 0.125 N: the whole towel sliding on the table
-PRESS = 4.0  # N, the arm's press force (flatten/sim_arm.py PressDragConfig)
+PRESS = 4.0  # N, the arm's press force (backends/sim/arm.py PressDragConfig)
 GRIP_HEADROOM = pressed_stack_motion(SPEC, layers=1, force_n=PRESS).headroom_n  # (1.1 - 0.26) x 4 = 3.4 N
 CENTRE = np.array([0.5, 0.0])
 

@@ -14,7 +14,7 @@ from backends.registry import backend_specs, check_backend_config, make_workcell
 from flatten.cli import UsageError
 from flatten.operators import CrumpleStyle
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 def test_every_backend_package_describes_itself_and_its_parts_load():

@@ -32,10 +32,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from flatten import hal, robot_model
-from flatten.cli import UsageError, dataclass_from
-from flatten.cloth import ClothSpec
-from flatten.control import (
+from backends.sim.control import (
     ArmModel,
     CartesianImpedanceController,
     ControllerState,
@@ -44,6 +41,9 @@ from flatten.control import (
     joint_impedance_torque,
     pose_error,
 )
+from flatten import hal, robot_model
+from flatten.cli import UsageError, dataclass_from
+from flatten.cloth import ClothSpec
 from flatten.geometry import rot_z
 from flatten.motion import min_jerk
 from flatten.operators import CrumpleMotion, CrumpleStyle, PalmGesture, plan_wrinkles

@@ -39,10 +39,10 @@ from backends.real.drivers import (
 from backends.real.safety import SafetyError
 from backends.real.workcell import NO_CALIBRATION, RealWorkcell
 from backends.registry import check_backend_config, make_workcell
+from backends.sim.control import ArmModel
 from flatten import hal, robot_model, synthetic
 from flatten.cli import UsageError
 from flatten.config import CONF_DIR, TrialSpec
-from flatten.control import ArmModel
 from flatten.operators import CrumpleStyle
 
 FRANKY_SIM = Path(sys.executable).with_name("franky-sim")

@@ -15,7 +15,7 @@ from flatten.geometry import rot_z
 from flatten.policies import make_policy
 from flatten.policies.oracle import flat_targets, plan_drags, uncovered
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 N, SIZE = 21, 0.35
 
 

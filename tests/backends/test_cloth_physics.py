@@ -20,7 +20,7 @@ from backends.warp_cloth.params import ClothParams, Finger  # noqa: E402
 from flatten.cloth import ClothSpec, pressed_stack_motion  # noqa: E402
 from flatten.operators import CrumpleMotion, Palm, PalmGesture  # noqa: E402
 
-CONF = Path(__file__).resolve().parents[1] / "conf"
+CONF = Path(__file__).resolve().parents[2] / "conf"
 
 DT = 1.0 / 60.0  # the workcell's control step
 R = 0.012  # fingertip ball radius
