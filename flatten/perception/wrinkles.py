@@ -22,17 +22,9 @@ from flatten.perception.gabor import (
 )
 from flatten.perception.segmentation import SegmentParams, coverage_of, segment_cloth
 
-__all__ = [
-    "GaborParams",
-    "NoClothError",
-    "SegmentParams",
-    "WrinkleDetector",
-    "WrinkleMap",
-    "center_of_mass",
-    "require_cloth",
-    "segment_cloth",
-    "wrinkle_map",
-]
+# (flatten.perception re-exports these with the segmentation's and the filter bank's names)
+__all__ = ["NoClothError", "WrinkleDetector", "WrinkleMap", "away_from_outline", "center_of_mass", "prepare_gray",
+           "require_cloth", "wrinkle_map"]
 
 # Below this share of the image the mask is taken as "no cloth in view".
 MIN_CLOTH_COVERAGE = 0.005

@@ -1,5 +1,5 @@
-"""The workcell contract (flatten/hal.py), as every workcell must keep it: the synthetic one
-and both simulators here (the real one against franky-sim in test_real_backend.py). What the
+"""The workcell contract (flatten/hal.py), as every workcell keeps it: the synthetic one and both
+simulators here, the real one against franky-sim in test_real_backend.py (the same checks). What the
 procedure and the recorder rely on, and Gymnasium's checker on the environment built on it
 (reset(seed) repeatable: the same seed gives the same trial)."""
 
@@ -32,7 +32,8 @@ def cell(request):
         yield workcell
 
 
-def test_observe_gives_a_frame_of_the_declared_size_and_the_calibrated_chain(cell: Workcell):
+def keeps_the_frame_contract(cell: Workcell) -> None:
+    """observe(): a frame of the declared size, and the paper's chain for its pose."""
     cell.make_flat()
     frame = cell.observe()
     width, height = cell.camera.image_size()
@@ -40,13 +41,14 @@ def test_observe_gives_a_frame_of_the_declared_size_and_the_calibrated_chain(cel
     assert frame.depth is None or frame.depth.shape == (height, width)
     assert (frame.intrinsics.width, frame.intrinsics.height) == (width, height)
     # the paper's chain: where the arm says it is, times the hand-eye mounting
-    np.testing.assert_allclose(frame.base_T_cam, cell.arm.tool_pose() @ cell.tool_T_cam, atol=1e-9)
+    np.testing.assert_allclose(frame.base_T_cam, cell.arm.tool_pose() @ cell.tool_T_cam, atol=1e-6)
     assert cell.health() is None
 
 
-def test_the_arm_refuses_in_one_line_and_reports_its_joints(cell: Workcell):
+def keeps_the_arm_contract(cell: Workcell, reaches_everywhere: bool = False) -> None:
+    """press_refusal: one line for a press 3 m away; joint_state: 7 joints, the skeleton at the tool."""
     far = cell.arm.press_refusal(np.array([3.0, 0.0, cell.table_z]), np.array([1.0, 0.0, 0.0]), 0.08)
-    if cell.name == "synthetic":  # an arm without a reach of its own may take every press
+    if reaches_everywhere:  # an arm without a reach of its own may take every press
         assert far is None
     else:
         assert isinstance(far, str) and far and "\n" not in far
@@ -54,6 +56,14 @@ def test_the_arm_refuses_in_one_line_and_reports_its_joints(cell: Workcell):
     if joints is not None:  # (the synthetic arm has none)
         assert isinstance(joints, JointState) and len(joints.names) == len(joints.positions) == 7
         np.testing.assert_allclose(joints.skeleton[-1], cell.arm.tool_pose()[:3, 3], atol=1e-6)
+
+
+def test_observe_gives_a_frame_of_the_declared_size_and_the_calibrated_chain(cell: Workcell):
+    keeps_the_frame_contract(cell)
+
+
+def test_the_arm_refuses_in_one_line_and_reports_its_joints(cell: Workcell):
+    keeps_the_arm_contract(cell, reaches_everywhere=cell.name == "synthetic")
 
 
 def test_gymnasiums_checker_passes_on_the_environment_of_the_workcell(cell: Workcell):

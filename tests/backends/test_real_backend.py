@@ -813,3 +813,16 @@ def test_the_real_arm_reports_its_joints_for_the_recordings():
     np.testing.assert_allclose(joints.skeleton[-1], arm.tool_pose()[:3, 3])
     np.testing.assert_allclose(joints.skeleton[0], 0.0)
     assert 0.3 < joints.skeleton[4, 2] < 0.7  # the elbow of the observe posture, above the base
+
+
+def test_the_real_workcell_keeps_the_workcell_contract(sim, hand_eye):
+    """The checks of test_contract.py, on the real backend against franky-sim and the rehearsal
+    camera (Gymnasium's checker is left out here: each of its resets is a person's two steps)."""
+    from test_contract import keeps_the_arm_contract, keeps_the_frame_contract
+
+    spec = TrialSpec.from_config(compose_config(*rehearsal_overrides(sim.host), f"calibration=file:{hand_eye}"))
+    with make_workcell("real", spec.backend_settings, spec.operator) as cell:
+        assert spec.hand_eye is not None
+        cell.tool_T_cam = spec.hand_eye
+        keeps_the_frame_contract(cell)
+        keeps_the_arm_contract(cell)
