@@ -163,10 +163,6 @@ class TrialSpec:
         except ValueError as err:
             raise UsageError(str(err)) from None
 
-    def tool_T_cam(self) -> np.ndarray | None:
-        """The measured mounting to use, or None to keep the workcell's own."""
-        return self.hand_eye
-
     def policy_params(self) -> dict[str, Any]:
         from flatten.policies import policy_fields
 
