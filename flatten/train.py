@@ -1,11 +1,13 @@
 """`python -m flatten.train DATASET [DATASET ...] out=DIR [steps=1000] [batch=8] [lr=0.001] [seed=0]
 [val_fraction=0.2] [size=64] [directions=8] [width=16] [augment=true] [eval_every=50] [save_every=100]
-[threads=1] [overwrite=false]`
+[objective=bc|value] [threads=1] [overwrite=false]`
 
-Trains the image-only policy of `method=learned` (`flatten/learning/model.py`) by behaviour
-cloning on datasets of `python -m flatten.export` (LeRobot v3.0 directories or robomimic HDF5
-files): each frame's image, with the cloth mask the policy computes itself, and the press
-point and drag direction the demonstrator chose. Whole episodes are held out for validation.
+Trains the image-only policy of `method=learned` (`flatten/learning/model.py`) on datasets of
+`python -m flatten.export` (LeRobot v3.0 directories or robomimic HDF5 files): each frame's
+image, with the cloth mask the policy computes itself, and the press point and drag direction
+chosen on it. objective=bc (default) clones the demonstrator's choice; objective=value learns
+the change of R each drag brought, from any method's trials (`flatten/learning/training.py`).
+Whole episodes are held out for validation.
 `out=DIR` receives the checkpoint (see `flatten/learning/checkpoint.py`); run the same command
 again with a larger `steps=` to go on from its last save (a finished run is not redone, nor its
 files rewritten; config.json keeps the first run's commit and lists each resumption's).
@@ -23,6 +25,8 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from flatten.cli import UsageError, fail, parse_overrides
 
 if TYPE_CHECKING:  # (torch is imported when training starts: a usage error needs none)
@@ -31,8 +35,9 @@ if TYPE_CHECKING:  # (torch is imported when training starts: a usage error need
     from flatten.learning.training import TrainSettings
 
 USAGE = ("usage: python -m flatten.train DATASET [DATASET ...] out=DIR [steps=N] [batch=8] [lr=0.001] [seed=0] "
-         "[val_fraction=0.2] [size=64] [directions=8] [width=16] [augment=true] [threads=1] [overwrite=false]")
-TRAIN_KEYS = ("steps", "batch", "lr", "seed", "val_fraction", "eval_every", "save_every", "augment")
+         "[val_fraction=0.2] [size=64] [directions=8] [width=16] [augment=true] [objective=bc|value] [threads=1] "
+         "[overwrite=false]")
+TRAIN_KEYS = ("steps", "batch", "lr", "seed", "val_fraction", "eval_every", "save_every", "augment", "objective")
 NET_KEYS = ("size", "directions", "width")
 
 
@@ -119,6 +124,10 @@ def main(argv: list[str]) -> dict[str, Any]:
         samples = load_samples(datasets, net_cfg.size)
     except DatasetError as err:
         raise UsageError(str(err)) from None
+    unmeasured = int((~np.isfinite(samples.rewards)).sum())
+    if settings.objective == "value" and unmeasured:
+        raise UsageError(f"{unmeasured} of {len(samples)} frames have no next.reward (the change of R); objective=value "
+                         "learns from it: export the trials with python -m flatten.export, or use objective=bc")
     load_s = time.perf_counter() - t0
     seen = [{k: v for k, v in d.items()} for d in samples.datasets]
     if resuming:
@@ -140,7 +149,7 @@ def run(samples: Samples, out: Path, net_cfg: NetConfig, settings: TrainSettings
     from flatten.learning import checkpoint as ckpt
     from flatten.learning.figures import plot_curve, validation_strip
     from flatten.learning.model import RotatedFCN
-    from flatten.learning.training import split_episodes, train_step, validate
+    from flatten.learning.training import CURVE_FIGURES, split_episodes, train_step, validate
     from flatten.provenance import provenance
 
     train_rows, val_rows = split_episodes(samples, settings.val_fraction, settings.seed)
@@ -166,6 +175,7 @@ def run(samples: Samples, out: Path, net_cfg: NetConfig, settings: TrainSettings
     ckpt.write_json(out / "datasets.json", {"datasets": samples.datasets, "episodes": [
         ep | {"split": "val" if k in held else "train"} for k, ep in enumerate(samples.episodes)]})
     t0 = time.perf_counter()
+    figures = CURVE_FIGURES[settings.objective]
     window: list[float] = []
     bar = tqdm(total=settings.steps, initial=min(step, settings.steps), desc="train", unit="step", mininterval=1.0,
                file=sys.stderr, dynamic_ncols=True)
@@ -176,7 +186,7 @@ def run(samples: Samples, out: Path, net_cfg: NetConfig, settings: TrainSettings
         if step % settings.eval_every == 0 or step == settings.steps:
             val = validate(net, samples, val_rows, settings)
             rows.append({"step": step, "train_loss": float(sum(window) / len(window))} |
-                        (val.row() if val else {"val_loss": None, "val_press_error_px": None, "val_direction_error_deg": None}))
+                        (val.row() if val else dict.fromkeys(["val_loss", *figures])))
             window = []
             bar.set_postfix(loss=f"{rows[-1]['train_loss']:.3f}", val=f"{rows[-1]['val_loss'] or float('nan'):.3f}")
         if step % settings.save_every == 0 or step == settings.steps:
@@ -186,17 +196,17 @@ def run(samples: Samples, out: Path, net_cfg: NetConfig, settings: TrainSettings
     train_s = time.perf_counter() - t0
     ckpt.save_atomic({"model": net.state_dict()}, out / "model.pt")
     with (out / "curve.csv").open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=["step", "train_loss", "val_loss", "val_press_error_px", "val_direction_error_deg"])
+        writer = csv.DictWriter(f, fieldnames=["step", "train_loss", "val_loss", *figures])
         writer.writeheader()
         writer.writerows(rows)
     if rows:
-        plot_curve(rows, out / "curve.png")
+        plot_curve(rows, out / "curve.png", settings.objective)
     val = validate(net, samples, val_rows, settings)
     metrics: dict[str, Any] = {"step": step, "train_frames": int(len(train_rows)), "val_frames": int(len(val_rows)),
                                "train_wall_s_this_run": round(train_s, 1)}
     if val is not None:
-        metrics |= {k: round(v, 4) for k, v in val.row().items()}
-        metrics["val_random_press_error_px"] = round(val.random_press_error_px, 2)
+        metrics |= {k: round(v, 4) if np.isfinite(v) else None for k, v in val.row().items()}
+        metrics |= {k: round(v, 2) for k, v in val.chance.items()}
         (out / "val").mkdir(exist_ok=True)
         validation_strip(samples, val_rows, val.choices, val.score_maps, net_cfg.directions, out / "val" / "choices.png")
     ckpt.write_json(out / "metrics.json", metrics)

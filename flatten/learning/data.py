@@ -41,7 +41,7 @@ class Samples:
     cloth: np.ndarray  # (N, size, size) uint8, the cloth share of each cell 0..255
     points: np.ndarray  # (N, 2) float32, normalised (x, y)
     directions: np.ndarray  # (N, 2) float32, unit (du, dv)
-    rewards: np.ndarray  # (N,) float32, the change of R
+    rewards: np.ndarray  # (N,) float32, the change of R (nan where the dataset has none)
     episode: np.ndarray  # (N,) int64, index into `episodes`
     sides: np.ndarray  # (N,) int64, the side of each image's padded square in pixels
     episodes: list[dict[str, Any]] = field(default_factory=list)  # where each came from
@@ -101,7 +101,7 @@ def load_samples(paths: Sequence[Path], size: int, segment: SegmentParams | None
         raise DatasetError(f"{', '.join(map(str, paths))}: no frame to train on")
     return Samples(size=size, images=np.stack(parts["images"]), cloth=np.stack(parts["cloth"]),
                    points=np.asarray(parts["points"], np.float32), directions=np.asarray(parts["directions"], np.float32),
-                   rewards=np.nan_to_num(np.asarray(parts["rewards"], np.float32)),
+                   rewards=np.asarray(parts["rewards"], np.float32),
                    episode=np.asarray(parts["episode"], np.int64), sides=np.asarray(parts["sides"], np.int64),
                    episodes=episodes, datasets=datasets)
 

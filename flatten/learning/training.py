@@ -1,4 +1,11 @@
-"""Behaviour cloning of the spatial action map: targets, augmentation, steps, validation.
+"""Training the spatial action map: targets, augmentation, steps, validation.
+
+Two objectives (`TrainSettings.objective`):
+- "bc", behaviour cloning: a softmax over every (direction, cell), trained towards the
+  demonstrator's press and drag (blurred a little); the policy takes the likeliest;
+- "value": each score is the change of R a drag from that cell in that direction brings
+  (times VALUE_SCALE), regressed at the drag each sample made, whichever method made it;
+  the policy takes the best predicted change. Unlike cloning, it learns from bad drags too.
 
 Every random choice of step t (the batch, each sample's rotation and flip) comes from
 `step_rng(seed, t)`, and the weights start from a `torch.Generator` seeded
@@ -15,9 +22,22 @@ import torch
 from torch.nn import functional as F
 
 from flatten.learning.data import Samples
-from flatten.learning.model import RotatedFCN, best_choices, cell_centre, rotate, rotate_points, to_tensors
+from flatten.learning.model import (
+    RotatedFCN,
+    best_choices,
+    cell_centre,
+    cell_of,
+    direction_bin,
+    rotate,
+    rotate_points,
+    to_tensors,
+)
 
 CLOTH_CELL = 128  # a cell is cloth when at least half of it is (cloth share 0..255)
+OBJECTIVES = ("bc", "value")
+# value scores are 10 x the change of R: a drag's change is mostly within +-0.1 (the scores
+# then within +-1, where the Huber loss is quadratic)
+VALUE_SCALE = 10.0
 
 
 def step_rng(seed: int, step: int) -> np.random.Generator:
@@ -38,8 +58,11 @@ class TrainSettings:
     point_sigma: float = 1.0  # the target's spread around the demonstrated press, in cells
     angle_sigma: float = 0.5  # ... and across directions, in direction bins
     augment: bool = True  # rotations and flips, the action turned with the image
+    objective: str = "bc"  # "bc" (clone the demonstrator) or "value" (regress each drag's change of R)
 
     def __post_init__(self) -> None:
+        if self.objective not in OBJECTIVES:
+            raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}, got {self.objective!r}")
         for name in ("steps", "batch", "eval_every", "save_every"):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
@@ -107,6 +130,22 @@ def loss_of(net: RotatedFCN, rgb: torch.Tensor, cloth: torch.Tensor, target: np.
     return -(torch.from_numpy(target).flatten(1) * logp).sum(1).mean()
 
 
+def taken_scores(logits: torch.Tensor, points: np.ndarray, directions: np.ndarray) -> torch.Tensor:
+    """(B,) the score of each sample's own drag: its press cell, its nearest direction bin."""
+    _, k, s, _ = logits.shape
+    rc = cell_of(points, s)
+    bins = direction_bin(directions, k)
+    rows = torch.arange(len(points))
+    return logits[rows, torch.from_numpy(bins), torch.from_numpy(rc[:, 0]), torch.from_numpy(rc[:, 1])]
+
+
+def value_loss(net: RotatedFCN, rgb: torch.Tensor, cloth: torch.Tensor, points: np.ndarray, directions: np.ndarray,
+               rewards: np.ndarray) -> torch.Tensor:
+    """Huber loss of the taken drags' scores against VALUE_SCALE x their change of R."""
+    taken = taken_scores(net(rgb, cloth), points, directions)
+    return F.smooth_l1_loss(taken, torch.from_numpy(VALUE_SCALE * rewards.astype(np.float32)))
+
+
 def train_step(net: RotatedFCN, opt: torch.optim.Optimizer, samples: Samples, rows: np.ndarray,
                settings: TrainSettings, step: int) -> float:
     rng = step_rng(settings.seed, step)
@@ -116,28 +155,35 @@ def train_step(net: RotatedFCN, opt: torch.optim.Optimizer, samples: Samples, ro
     if settings.augment:
         rgb, cloth, points, directions = augment(rgb, cloth, points, directions, rng)
     cfg = net.config
-    target = targets(points, directions, cfg.size, cfg.directions, settings.point_sigma, settings.angle_sigma)
     net.train()
-    loss = loss_of(net, rgb, cloth, target)
+    if settings.objective == "value":
+        loss = value_loss(net, rgb, cloth, points, directions, samples.rewards[pick])
+    else:
+        target = targets(points, directions, cfg.size, cfg.directions, settings.point_sigma, settings.angle_sigma)
+        loss = loss_of(net, rgb, cloth, target)
     opt.zero_grad(set_to_none=True)
     loss.backward()
     opt.step()
     return float(loss.detach())
 
 
+# the validation figures each objective adds to the training curve (curve.csv's columns after val_loss)
+CURVE_FIGURES = {"bc": ("val_press_error_px", "val_direction_error_deg"), "value": ("val_value_corr",)}
+
+
 @dataclass
 class Validation:
     loss: float
-    press_error_px: float  # mean distance of the net's press from the demonstrator's, image pixels
-    direction_error_deg: float  # mean angle between the net's drag and the demonstrator's
-    random_press_error_px: float  # the same for a uniformly drawn cloth cell (chance level)
+    figures: dict[str, float]  # CURVE_FIGURES of the objective: for "bc", the mean distance of the net's press
+    # from the demonstrator's (image pixels) and the mean angle between their drags; for "value",
+    # the correlation of the predicted and the measured change of R over the held-out drags
+    chance: dict[str, float]  # for "bc": the press error of a uniformly drawn cloth cell
     frames: int
     choices: list[tuple[int, int, int]]  # the net's (k, row, col) per frame
-    score_maps: np.ndarray  # (frames, S, S): the best direction's probability per cell
+    score_maps: np.ndarray  # (frames, S, S): the best direction's score per cell (probability, or value)
 
     def row(self) -> dict[str, float]:
-        return {"val_loss": self.loss, "val_press_error_px": self.press_error_px,
-                "val_direction_error_deg": self.direction_error_deg}
+        return {"val_loss": self.loss} | self.figures
 
 
 @torch.no_grad()
@@ -146,22 +192,30 @@ def validate(net: RotatedFCN, samples: Samples, rows: np.ndarray, settings: Trai
         return None
     net.eval()
     cfg = net.config
-    losses, press, angle, chance, choices, maps = [], [], [], [], [], []
+    losses, press, angle, chance, choices, maps, predicted = [], [], [], [], [], [], []
     rng = np.random.default_rng(np.random.SeedSequence(settings.seed, spawn_key=(1,)))  # the chance level's cells
+    value = settings.objective == "value"
     for start in range(0, len(rows), 16):
         pick = rows[start : start + 16]
         rgb, cloth = to_tensors(samples.images[pick], samples.cloth[pick])
-        target = targets(samples.points[pick], samples.directions[pick], cfg.size, cfg.directions,
-                         settings.point_sigma, settings.angle_sigma)
         logits = net(rgb, cloth)
-        logp = F.log_softmax(logits.flatten(1), 1)
-        losses += (-(torch.from_numpy(target).flatten(1) * logp).sum(1)).tolist()
-        probs = logp.exp().view_as(logits).numpy()
+        if value:
+            taken = taken_scores(logits, samples.points[pick], samples.directions[pick])
+            measured = torch.from_numpy(VALUE_SCALE * samples.rewards[pick].astype(np.float32))
+            losses += F.smooth_l1_loss(taken, measured, reduction="none").tolist()
+            predicted += (taken / VALUE_SCALE).tolist()
+            scores = logits.numpy()
+        else:
+            target = targets(samples.points[pick], samples.directions[pick], cfg.size, cfg.directions,
+                             settings.point_sigma, settings.angle_sigma)
+            logp = F.log_softmax(logits.flatten(1), 1)
+            losses += (-(torch.from_numpy(target).flatten(1) * logp).sum(1)).tolist()
+            scores = logp.exp().view_as(logits).numpy()
         for j, i in enumerate(pick):
             allowed = samples.cloth[i] >= CLOTH_CELL
             k, r, c = best_choices(logits[j].numpy(), allowed)[0]
             choices.append((k, r, c))
-            maps.append(probs[j].max(0))
+            maps.append(scores[j].max(0))
             half = samples.sides[i] / 2.0
             press.append(float(np.hypot(*(cell_centre(r, c, cfg.size) - samples.points[i]))) * half)
             theta = 2 * np.pi * k / cfg.directions
@@ -170,6 +224,13 @@ def validate(net: RotatedFCN, samples: Samples, rows: np.ndarray, settings: Trai
             cells = np.argwhere(allowed) if allowed.any() else np.argwhere(np.ones_like(allowed))
             rr, cc = cells[rng.integers(len(cells))]
             chance.append(float(np.hypot(*(cell_centre(rr, cc, cfg.size) - samples.points[i]))) * half)
-    return Validation(loss=float(np.mean(losses)), press_error_px=float(np.mean(press)),
-                      direction_error_deg=float(np.mean(angle)), random_press_error_px=float(np.mean(chance)),
-                      frames=len(rows), choices=choices, score_maps=np.stack(maps))
+    if value:
+        measured_r = samples.rewards[rows].astype(np.float64)
+        spread = np.std(predicted) * np.std(measured_r)
+        corr = float(np.corrcoef(predicted, measured_r)[0, 1]) if len(rows) > 1 and spread > 0 else float("nan")
+        figures, chance_figures = {"val_value_corr": corr}, {}
+    else:
+        figures = {"val_press_error_px": float(np.mean(press)), "val_direction_error_deg": float(np.mean(angle))}
+        chance_figures = {"val_random_press_error_px": float(np.mean(chance))}
+    return Validation(loss=float(np.mean(losses)), figures=figures, chance=chance_figures, frames=len(rows),
+                      choices=choices, score_maps=np.stack(maps))

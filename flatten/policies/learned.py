@@ -6,8 +6,9 @@ method.params.checkpoint=DIR`). The network scores every cell of the image for K
 the press is the best-scoring cloth cell (snapped to the nearest cloth pixel), the drag its
 best direction. Cells near the points the arm refused for this view are skipped, the next
 best taken.
-`info["score_map"]` (H x W, the best direction's probability per pixel, 1 at the peak) is
-drawn in the decision overlay. The checkpoint is read when the policy is built, so a missing
+`info["score_map"]` (H x W, the best direction's score per pixel scaled to 0..1: a probability
+for a cloned policy, the predicted change of R for one trained with objective=value) is drawn
+in the decision overlay. The checkpoint is read when the policy is built, so a missing
 one, or one of another architecture, is refused in one line before anything runs.
 """
 
@@ -56,6 +57,11 @@ class LearnedPolicy(PolicyBase):
     def net_config(self) -> Any:
         return self._net.config
 
+    @property
+    def objective(self) -> str:
+        """How the checkpoint was trained: "bc" or "value" (older checkpoints: "bc")."""
+        return str(self._config.get("train", {}).get("objective", "bc"))
+
     def scores(self, rgb: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, Any]:
         """Logits (K, S, S), the cells' cloth share (S, S, 0..255) and the image's SquareFrame."""
         import torch
@@ -89,16 +95,24 @@ class LearnedPolicy(PolicyBase):
             pixel = nearest_cloth_pixel(mask, tuple(frame.to_pixel(cell_centre(r, c, cfg.size))))
             chosen, fallback = (k, r, c, pixel), "all_refused"
         k, r, c, pixel = chosen
-        flat = logits.reshape(-1)
-        probs = np.exp(flat - flat.max())
-        probs = (probs / probs.sum()).reshape(logits.shape)
-        best = probs.max(0)
+        if self.objective == "value":
+            from flatten.learning.training import VALUE_SCALE
+
+            best = logits.max(0)
+            best = best - best[cloth >= CLOTH_CELL].min() if (cloth >= CLOTH_CELL).any() else best - best.min()
+            score: dict[str, Any] = {"predicted_change": float(logits[k, r, c] / VALUE_SCALE)}
+        else:
+            flat = logits.reshape(-1)
+            probs = np.exp(flat - flat.max())
+            probs = (probs / probs.sum()).reshape(logits.shape)
+            best = probs.max(0)
+            score = {"probability": float(probs[k, r, c])}
         theta = 2 * np.pi * k / cfg.directions
         return Action(pixel=pixel, direction=(float(np.cos(theta)), float(np.sin(theta))), info={
-            "score_map": frame.unsquare(best / (best.max() + 1e-12)),
+            "score_map": frame.unsquare(np.clip(best, 0.0, None) / (best.max() + 1e-12)),
             "mask": mask,
             "com": center_of_mass(mask),
             "direction_bin": int(k),
-            "probability": float(probs[k, r, c]),
+            **score,
             "fallback": fallback,
         })

@@ -36,18 +36,25 @@ def one_thread():
     torch.set_num_threads(before)
 
 
+def disc_frame(rng: np.random.Generator, size: int = 64) -> tuple[np.ndarray, tuple[float, float, float],
+                                                                  tuple[float, float], float]:
+    """A cloth disc (centre u, v and radius) with a dark spot (u, v) towards angle phi from its centre."""
+    vv, uu = np.mgrid[0:size, 0:size]
+    cu, cv, r = rng.uniform(0.4 * size, 0.6 * size), rng.uniform(0.4 * size, 0.6 * size), rng.uniform(0.25, 0.32) * size
+    phi = rng.uniform(0, 2 * np.pi)
+    su, sv = cu + 0.6 * r * np.cos(phi), cv + 0.6 * r * np.sin(phi)
+    rgb = np.where(((uu - cu) ** 2 + (vv - cv) ** 2 <= r * r)[..., None], (40, 90, 200), (150, 140, 120))
+    rgb = np.where(((uu - su) ** 2 + (vv - sv) ** 2 <= 16)[..., None], (10, 20, 60), rgb).astype(np.float64)
+    return np.clip(rgb + rng.normal(0, 2, rgb.shape), 0, 255).astype(np.uint8), (cu, cv, r), (su, sv), phi
+
+
 def disc_episode(rng: np.random.Generator, n: int, size: int = 64, index: int = 0) -> Episode:
     """Frames of a cloth disc with a dark spot; the demonstrator presses the spot and drags
     away from the disc's centre, so the label follows from the image (and turns with it)."""
     images, actions = [], []
-    vv, uu = np.mgrid[0:size, 0:size]
     for _ in range(n):
-        cu, cv, r = rng.uniform(0.4 * size, 0.6 * size), rng.uniform(0.4 * size, 0.6 * size), rng.uniform(0.25, 0.32) * size
-        phi = rng.uniform(0, 2 * np.pi)
-        su, sv = cu + 0.6 * r * np.cos(phi), cv + 0.6 * r * np.sin(phi)
-        rgb = np.where(((uu - cu) ** 2 + (vv - cv) ** 2 <= r * r)[..., None], (40, 90, 200), (150, 140, 120))
-        rgb = np.where(((uu - su) ** 2 + (vv - sv) ** 2 <= 16)[..., None], (10, 20, 60), rgb).astype(np.float64)
-        images.append(np.clip(rgb + rng.normal(0, 2, rgb.shape), 0, 255).astype(np.uint8))
+        rgb, _, (su, sv), phi = disc_frame(rng, size)
+        images.append(rgb)
         actions.append([su, sv, 0, 0, 0, np.cos(phi), np.sin(phi), 1.0, 0.0, 0.0])
     return Episode(source=f"disc{index}", images=images, state=np.zeros((n, 9), np.float32),
                    action=np.array(actions, np.float32), reward=rng.uniform(0, 0.1, n).astype(np.float32),
@@ -187,6 +194,50 @@ def test_a_short_training_learns_the_demonstrator(discs, tmp_path):
     assert summary["val_direction_error_deg"] < 35, summary
 
 
+def random_drag_episode(rng: np.random.Generator, n: int, size: int = 64, index: int = 0) -> Episode:
+    """Random drags on disc frames, each with the change of R it "brought": 0.1 x cos(the drag's
+    angle to the spot's outward direction) x a Gaussian of the press's distance to the spot
+    (sigma a quarter of the image). The best drag presses the spot and drags outward."""
+    images, actions, rewards = [], [], []
+    for _ in range(n):
+        rgb, (cu, cv, r), (su, sv), phi = disc_frame(rng, size)
+        rho, a, theta = r * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi), rng.uniform(0, 2 * np.pi)
+        u, v = cu + rho * np.cos(a), cv + rho * np.sin(a)
+        images.append(rgb)
+        actions.append([u, v, 0, 0, 0, np.cos(theta), np.sin(theta), 1.0, 0.0, 0.0])
+        rewards.append(0.1 * np.exp(-(np.hypot(u - su, v - sv) / (0.25 * size)) ** 2) * np.cos(theta - phi))
+    return Episode(source=f"random{index}", images=images, state=np.zeros((n, 9), np.float32),
+                   action=np.array(actions, np.float32), reward=np.array(rewards, np.float32),
+                   meta={"backend": "synthetic", "method": "random", "operator": "test", "trial": index, "seed": 0})
+
+
+def test_a_value_training_on_random_drags_finds_the_best_drag(tmp_path):
+    """objective=value regresses each drag's change of R, so random drags teach it too: after
+    1000 steps on 200 random drags its predictions follow the held-out drags' changes
+    (correlation > 0.6), and the greedy policy presses the spot (within 8 px of a 64 px image;
+    a cloth cell drawn at random: ~20 px) and drags outward (within 45 deg on average; random:
+    90). With behaviour cloning these random drags would teach nothing."""
+    rng = np.random.default_rng(0)
+    write_lerobot([random_drag_episode(rng, 20, index=i) for i in range(10)], tmp_path / "random", fps=5)
+    out = tmp_path / "value"
+    summary = run_train(tmp_path / "random", f"out={out}", "steps=1000", "size=16", "directions=4", "width=6",
+                        "batch=8", "eval_every=250", "save_every=1000", "lr=0.003", "objective=value")
+    assert summary["val_value_corr"] > 0.6, summary
+    assert (out / "curve.csv").read_text().splitlines()[0] == "step,train_loss,val_loss,val_value_corr"
+    policy = make_policy("learned", checkpoint=str(out))
+    test = np.random.default_rng(99)
+    press, angle = [], []
+    for _ in range(20):
+        rgb, _, spot, phi = disc_frame(test)
+        a = policy.act(Observation(rgb=rgb, mask=segment_cloth(rgb, SegmentParams())), np.random.default_rng(0))
+        press.append(np.hypot(*np.subtract(a.pixel, spot)))
+        angle.append(abs(np.degrees(np.angle(np.exp(1j * (np.arctan2(a.direction[1], a.direction[0]) - phi))))))
+        assert np.isfinite(a.info["predicted_change"]) and "probability" not in a.info
+    print(f"\nvalue training: correlation {summary['val_value_corr']:.2f}; greedy press {np.mean(press):.1f} px from the "
+          f"spot, drag {np.mean(angle):.0f} deg from outward")
+    assert np.mean(press) < 8 and np.mean(angle) < 45
+
+
 def test_the_learned_policy_acts_on_an_image_and_skips_refused_points(trained):
     out, _ = trained
     cell = SyntheticWorkcell(size=240, seed=0)
@@ -274,6 +325,17 @@ def test_bad_inputs_are_one_line(trained, discs, tmp_path):
         make_policy("learned", checkpoint=str(other))
     with pytest.raises(ValueError, match="holds a training of another network"):
         run_train(discs[0] / "lerobot", f"out={out}", "steps=6", "size=32")
+    with pytest.raises(ValueError, match="was trained with objective=bc, not value"):
+        run_train(discs[0] / "lerobot", f"out={out}", "steps=6", "objective=value")
+    with pytest.raises(ValueError, match="^objective must be one of bc, value, got 'q'$"):
+        run_train(discs[0] / "lerobot", f"out={tmp_path / 'q'}", "objective=q")
+    unmeasured = tmp_path / "no_rewards.hdf5"
+    unmeasured.write_bytes((discs[0] / "discs.hdf5").read_bytes())
+    with h5py.File(unmeasured, "a") as f:
+        for demo in f["data"].values():
+            del demo["rewards"]
+    with pytest.raises(ValueError, match="^30 of 30 frames have no next.reward .*objective=value learns from it"):
+        run_train(unmeasured, f"out={tmp_path / 'v'}", "objective=value")
     done = cli("flatten.run", "backend=sapien", "method=learned", f"method.params.checkpoint={tmp_path / 'missing'}")
     assert done.returncode == 2 and done.stderr.strip().splitlines() == [
         f"error: method.params.checkpoint: {tmp_path / 'missing'}: not found; give the out= directory of python -m flatten.train"]
