@@ -47,7 +47,7 @@ def bench_perception(frames: int = 50, reference_frames: int = 3, gabor: GaborPa
     cv2.setNumThreads(1)
     gabor = gabor or GaborParams()
     frames_in = {"synthetic": render(example_scene(), np.random.default_rng(0)).rgb}
-    real = Path(__file__).resolve().parents[2] / "shared" / "real-cloth"
+    real = Path(__file__).resolve().parents[3] / "shared" / "real-cloth"  # (the repository's ../shared)
     for name in ("trtm/shirt_000000.real_color.png", "clopema/cloC01158.png"):
         bgr = cv2.imread(str(real / name), cv2.IMREAD_COLOR) if (real / name).is_file() else None
         if bgr is not None:  # (absent photographs are skipped)
