@@ -1,15 +1,20 @@
 #!/usr/bin/env bash
 # Learning from demonstration on SAPIEN, end to end (issue 15), one stage at a time or all:
-#   bash experiments/learning/run.sh [data] [train] [eval] [report] [photos]
+#   bash experiments/learning/run.sh [data] [train] [eval] [report] [photos]     (behaviour cloning of the oracle)
+#   bash experiments/learning/run.sh drags train-value eval-value report-value  (objective=value)
 # DATA (default ../learning-data, out of the repository) receives the trials, the dataset and
 # the checkpoint; this folder receives the training's curve and figures, the report and the
-# photographs' strip. TRIALS (default 'range(2)') picks the study's trials to evaluate on.
+# photographs' strip. TRIALS (default 'range(2)') picks the study's trials to evaluate on;
+# DRAG_TRIALS (default 'range(100,110)') and DRAG_STEPS (default 10) the random drags' trials
+# and how many drags each makes.
 # Everything runs on one core (OMP_NUM_THREADS=1, threads=1): the machines have two.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 py=.venv/bin/python
 DATA=${DATA:-../learning-data}
 TRIALS=${TRIALS:-range(2)}
+DRAG_TRIALS=${DRAG_TRIALS:-range(100,110)}
+DRAG_STEPS=${DRAG_STEPS:-10}
 here=experiments/learning
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 stages=("$@")
@@ -52,9 +57,40 @@ for stage in "${stages[@]}"; do
   report)
     $py -m flatten.report "$DATA/multirun-eval/paper/sapien" out="$here/sapien/report" || true
     ;;
+  drags)
+    # every drag of the random method is a sample (image, drag, the change of R it brought), on
+    # trials the study never uses; a fixed number of drags (stop_at_flat=false), so drags on a
+    # flat towel, which mostly lose R, are learnt from too
+    timed "random sapien gentle,moderate,heavy x $DRAG_TRIALS, $DRAG_STEPS drags" $py -m flatten.run -m backend=sapien \
+      method=random protocol=paper protocol.max_steps="$DRAG_STEPS" protocol.stop_at_flat=false \
+      operator=gentle,moderate,heavy "trial=$DRAG_TRIALS" record.rerun=false hydra.sweep.dir="$DATA/multirun-drags"
+    timed "export random drags" $py -m flatten.export "$DATA/multirun-drags/paper/sapien/random" \
+      out="$DATA/datasets/random-sapien" overwrite=true
+    ;;
+  train-value)
+    # the random drags and the oracle's (stage data), each drag's change of R regressed
+    timed "train value sapien" $py -m flatten.train "$DATA/datasets/random-sapien" "$DATA/datasets/oracle-sapien" \
+      out="$DATA/checkpoints/sapien-value" objective=value steps=1200 width=12 threads=1
+    mkdir -p "$here/sapien-value"
+    cp "$DATA/checkpoints/sapien-value/"{config.json,datasets.json,metrics.json,curve.csv,curve.png} "$here/sapien-value/"
+    cp "$DATA/checkpoints/sapien-value/val/choices.png" "$here/sapien-value/val_choices.png"
+    ;;
+  eval-value)
+    # (its own sweep folder: the cloned policy's trials, also method=learned, stay as they are)
+    timed "eval learned (value) sapien $TRIALS" $py -m flatten.run -m backend=sapien method=learned \
+      method.params.checkpoint="$(realpath "$DATA/checkpoints/sapien-value")" protocol=paper \
+      operator=gentle,moderate,heavy "trial=$TRIALS" record.rerun=false hydra.sweep.dir="$DATA/multirun-eval-value"
+    ;;
+  report-value)
+    # the value policy beside the baselines of stage eval (the same wrinkled towels)
+    $py -m flatten.report "$DATA/multirun-eval-value/paper/sapien" "$DATA/multirun-eval/paper/sapien/random" \
+      "$DATA/multirun-eval/paper/sapien/proposed" "$DATA/multirun-eval/paper/sapien/oracle" \
+      out="$here/sapien-value/report" || true
+    ;;
   photos)
     $py "$here/photo_strip.py" "$DATA/checkpoints/sapien" "$here/real_photographs.png"
     ;;
-  *) echo "unknown stage $stage; stages: data train eval report photos" >&2; exit 2 ;;
+  *) echo "unknown stage $stage; stages: data train eval report photos drags train-value eval-value report-value" >&2
+     exit 2 ;;
   esac
 done
