@@ -5,7 +5,7 @@ import subprocess
 import sys
 
 import cv2
-from conftest import REPO
+from conftest import REAL_CLOTH, REPO
 
 EXAMPLE = REPO / "data" / "examples" / "wrinkled_cloth.jpg"
 
@@ -58,6 +58,9 @@ def test_bench_perception_prints_figures():
     assert {"fast", "reference", "reference/fast"} <= paths
     ratio = next(row for row in rows if row["path"] == "reference/fast")["ratio"]
     assert ratio > 1.0
+    # the photographs of ../shared/real-cloth too, where they are (the bench skips them otherwise)
+    photographs = {row["frame"] for row in rows} - {"synthetic"}
+    assert photographs == ({"trtm/shirt_000000.real_color.png", "clopema/cloC01158.png"} if REAL_CLOTH.is_dir() else set())
 
 
 def test_stage_clock_counts_each_second_once_in_the_innermost_stage():
