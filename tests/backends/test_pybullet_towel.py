@@ -275,20 +275,16 @@ def test_layers_never_pass_through_each_other():
     cloth.close()
 
 
-@pytest.mark.parametrize("dt", [
-    pytest.param(1 / 240, id="dt_1_240", marks=pytest.mark.xfail(
-        strict=True, reason="at the default 1/240 s Bullet lets a wrinkled towel's nodes through the table while it "
-        "slides (12.9 mm deep during the drag, back on the table after it; its conjugate-gradient step holds only "
-        "static contacts): see backends/pybullet/cloth_params.py from_spec")),
-    pytest.param(1 / 480, id="dt_1_480")])
-def test_a_drag_on_a_heavily_wrinkled_towel_stays_healthy(dt):
+@pytest.mark.xfail(strict=True, reason="Bullet lets a wrinkled towel's nodes through the table while it slides "
+                   "(12.9 mm deep during the drag, back on the table after it; its conjugate-gradient step holds "
+                   "only static contacts): see backends/pybullet/cloth_params.py from_spec. At dt = 1/480 s this "
+                   "drag stays on the table, but a whole heavy trial at 1/480 s still sank (experiments/paper-study)")
+def test_a_drag_on_a_heavily_wrinkled_towel_stays_healthy():
     """The operator's heaviest gestures (operator=heavy, trial 0's seed: a squeeze and pushes
     of 7-12 cm) leave rucks and folds; a press near the middle dragged 8 cm outward pulls them
     (at most the whole towel's 0.125 N, within the grip's 3.4 N): the cloth stays whole, no node
-    goes through the table (a rigid table holds every node on it), no edge stretches past 2x.
-    At Bullet's 1/240 s it does not hold (the xfail); at 1/480 s it does, at about 1.3 x the
-    wall time (measured 2026-12-21: the deepest node 12.9 mm below the table at 1/240 s, 0.0 mm at 1/480 s)."""
-    cloth = towel(dt=dt)
+    goes through the table, no edge stretches past 2x."""
+    cloth = towel()
     raw = yaml.safe_load((REPO / "conf" / "operator" / "heavy.yaml").read_text())
     style = CrumpleStyle(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
     # the wrinkling stream of trial 0 (flatten/config.py seeds, flatten/procedure.py spawns)
