@@ -1,13 +1,13 @@
 """Writes the study README's tables from the report files, so no figure there is typed by hand:
 
     .venv/bin/python experiments/paper-study/readme_tables.py experiments/paper-study/README.md \
-        sapien=experiments/paper-study/towel/sapien:multirun/towel/paper/sapien \
-        pybullet=experiments/paper-study/towel/pybullet:multirun/towel/paper/pybullet
+        pybullet=experiments/paper-study/towel/pybullet:experiments/paper-study/towel/pybullet/trials
 
-Each NAME=REPORT_DIR:TRIALS_DIR names an engine, the folder `flatten.report` wrote
-(report.csv, paired.csv) and the trials it read (for the initial R per operator and the
-endings). The tables replace what lies between `<!-- tables:begin -->` and
-`<!-- tables:end -->` in the README.
+Each NAME=REPORT_DIR:TRIALS_DIR names an engine (or a family), the folder `flatten.report`
+wrote (report.csv, paired.csv) and the trials it read (for the initial R per operator and the
+endings: run_study.sh keeps their results.json in REPORT_DIR/trials). NAME's tables replace
+what lies between `<!-- tables:NAME:begin -->` and `<!-- tables:NAME:end -->` in the README,
+so each engine's tables are rebuilt on their own, when its study has run.
 """
 
 from __future__ import annotations
@@ -23,7 +23,8 @@ from flatten.report import find_results, load_trial, stop_kind
 
 # The paper's real-robot result: average steps, easy / hard tasks (its Table I).
 PAPER = {"random": (7.00, 9.36), "heuristic": (5.80, 9.50), "proposed": (7.00, 8.75), "human": (4.50, 6.45)}
-BEGIN, END = "<!-- tables:begin -->", "<!-- tables:end -->"
+def markers(name: str) -> tuple[str, str]:
+    return f"<!-- tables:{name}:begin -->", f"<!-- tables:{name}:end -->"
 
 
 def _rows(path: Path) -> list[dict[str, str]]:
@@ -113,19 +114,22 @@ def main(argv: list[str]) -> None:
         sys.exit("usage: readme_tables.py README.md NAME=REPORT_DIR:TRIALS_DIR [...]")
     readme = Path(argv[0])
     text = readme.read_text()
-    if BEGIN not in text or END not in text:
-        sys.exit(f"error: {readme} has no {BEGIN} ... {END} block to fill")
-    blocks: list[str] = []
     for arg in argv[1:]:
         name, dirs = arg.split("=", 1)
         report, trials = (Path(d) for d in dirs.split(":", 1))
+        begin, end = markers(name)
+        if begin not in text or end not in text:
+            sys.exit(f"error: {readme} has no {begin} ... {end} block to fill")
+        if not (report / "report.csv").is_file() or not trials.is_dir():
+            sys.exit(f"error: {report}/report.csv or {trials} not found; run flatten.report (run_study.sh) first")
+        blocks: list[str] = []
         for part in (method_table(name, report), whole_cloth_table(name, report), paired_table(name, report),
                      trial_tables(name, trials)):
             if part:
                 blocks += part + [""]
-    head, rest = text.split(BEGIN, 1)
-    tail = rest.split(END, 1)[1]
-    readme.write_text(head + BEGIN + "\n" + "\n".join(blocks) + END + tail)
+        head, rest = text.split(begin, 1)
+        text = head + begin + "\n" + "\n".join(blocks) + end + rest.split(end, 1)[1]
+    readme.write_text(text)
 
 
 if __name__ == "__main__":
