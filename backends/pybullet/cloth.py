@@ -361,8 +361,10 @@ class BulletCloth:
 
     def _check(self) -> str | None:
         prm = self.params
+        # (Bullet's table is a box with edges: cloth slid past one hangs, it is not sunk)
         return cloth_fault(self._x, self.center_xy, self.table_z, (self._edge_i, self._edge_j), self._rest_len,
-                           HealthLimits(prm.blowup_distance, prm.sink_tolerance, prm.max_stretch_ratio))
+                           HealthLimits(prm.blowup_distance, prm.sink_tolerance, prm.max_stretch_ratio),
+                           table_xy=(self.table_x, self.table_y))
 
     def flat_area(self) -> float:
         return float(self.params.size_m ** 2)

@@ -9,8 +9,8 @@ import numpy as np
 
 @dataclass(frozen=True)
 class HealthLimits:
-    blowup_distance: float  # m from the cloth's centre, or above the table
-    sink_tolerance: float  # m below the table top
+    blowup_distance: float  # m from the cloth's centre, or above (or below) the table
+    sink_tolerance: float  # m below the table top, where there is table under the node
     max_stretch_ratio: float  # edge length / rest length
 
 
@@ -21,8 +21,13 @@ def cloth_fault(
     edges: tuple[np.ndarray, np.ndarray],
     rest_length: np.ndarray | float,
     limits: HealthLimits,
+    table_xy: tuple[tuple[float, float], tuple[float, float]] | None = None,
 ) -> str | None:
-    """None for a sane cloth, else a one-line reason (NaN, flung away, sunk, torn)."""
+    """None for a sane cloth, else a one-line reason (NaN, flung away, sunk, torn).
+
+    table_xy: the table top's (x0, x1), (y0, y1) where the table has edges (None: a table
+    without edges). Past an edge nothing holds the cloth up, so cloth hanging over it is not
+    sunk through the table; only a fall of blowup_distance below the top is a fault there."""
     bad = ~np.isfinite(x).all(axis=1)
     if bad.any():
         return f"cloth blew up: {int(bad.sum())} vertex positions are NaN/inf (first: vertex {int(np.argmax(bad))})"
@@ -34,9 +39,17 @@ def cloth_fault(
     i = int(np.argmax(height))
     if height[i] > limits.blowup_distance:
         return f"cloth blew up: vertex {i} is {height[i]:.3g} m above the table (bound {limits.blowup_distance} m)"
+    over = np.ones(len(x), bool)
+    if table_xy is not None:
+        (x0, x1), (y0, y1) = table_xy
+        over = (x[:, 0] >= x0) & (x[:, 0] <= x1) & (x[:, 1] >= y0) & (x[:, 1] <= y1)
+    if over.any():
+        i = int(np.flatnonzero(over)[np.argmin(height[over])])
+        if height[i] < -limits.sink_tolerance:
+            return f"cloth sank through the table: vertex {i} is {-height[i] * 1000:.1f} mm below it"
     i = int(np.argmin(height))
-    if height[i] < -limits.sink_tolerance:
-        return f"cloth sank through the table: vertex {i} is {-height[i] * 1000:.1f} mm below it"
+    if height[i] < -limits.blowup_distance:
+        return f"cloth fell off the table: vertex {i} is {-height[i]:.3g} m below its top (bound {limits.blowup_distance} m)"
     a, b = edges
     ratio = np.linalg.norm(x[a] - x[b], axis=1) / rest_length
     i = int(np.argmax(ratio))

@@ -321,3 +321,28 @@ def test_a_drag_on_a_heavily_wrinkled_towel_stays_healthy():
     assert worst["stretch"] < 2.0
     assert worst["sink"] < 0.005
     cloth.close()
+
+
+@pytest.mark.xfail(strict=True, reason="Bullet's cloth blows up where it hangs over its table box's edge (nodes "
+                   "1e5 m away within 1 s); in the study 6 of its 7 sim_unstable trials had the towel at the table's edge")
+def test_a_towel_laid_over_the_table_edge_hangs_down_and_stays_healthy():
+    """Bullet's table is a box with edges. A towel laid with 5 cm past the edge nearest the robot
+    has 5 / 35 = 14 % of its weight hanging, pulling with 0.14 W; the table holds the rest with
+    0.26 x 0.86 W = 0.22 W, so by Coulomb it stays: the flap hangs down over the edge, the part on
+    the table stays where it lies, and nothing is sunk through the table (the health check
+    counts a node as sunk only where there is table under it)."""
+    edge = 0.15  # BulletCloth's table_x starts here (backends/sim_scene.py)
+    cloth = BulletCloth(BulletClothParams.from_spec(SPEC), center_xy=(edge + SPEC.size_m / 2 - 0.05, 0.0))
+    before = cloth.positions()
+    cloth.settle(1.0)
+    x = cloth.positions()
+    past = x[:, 0] < edge
+    on = ~past & (before[:, 0] > edge + 0.05)
+    drop = cloth.table_z - x[past, 2].min() if past.any() else 0.0
+    slid = float(np.abs(x[on, :2] - before[on, :2]).max())
+    print(f"\nover the edge: {past.sum()} nodes past it, the lowest {drop * 1000:.1f} mm below the top; "
+          f"the rest moved {slid * 1000:.1f} mm; health {cloth.health()}")
+    assert cloth.health() is None
+    assert past.sum() >= 25 and drop > 0.02  # it hangs (deeper than the sink check's 10 mm)
+    assert slid < 0.01
+    cloth.close()
