@@ -324,7 +324,7 @@ def test_a_drag_on_a_heavily_wrinkled_towel_stays_healthy():
 
 
 @pytest.mark.xfail(strict=True, reason="Bullet's cloth blows up where it hangs over its table box's edge (nodes "
-                   "1e5 m away within 1 s); in the study 6 of its 7 sim_unstable trials had the towel at the table's edge")
+                   "1e5 m away within 1 s); in the PyBullet study all 7 sim_unstable trials had the towel at the table's edge")
 def test_a_towel_laid_over_the_table_edge_hangs_down_and_stays_healthy():
     """Bullet's table is a box with edges. A towel laid with 5 cm past the edge nearest the robot
     has 5 / 35 = 14 % of its weight hanging, pulling with 0.14 W; the table holds the rest with
