@@ -216,6 +216,8 @@ def validate(net: RotatedFCN, samples: Samples, rows: np.ndarray, settings: Trai
             k, r, c = best_choices(logits[j].numpy(), allowed)[0]
             choices.append((k, r, c))
             maps.append(scores[j].max(0))
+            if value:  # (the press and drag errors measure against a demonstrator: cloning only)
+                continue
             half = samples.sides[i] / 2.0
             press.append(float(np.hypot(*(cell_centre(r, c, cfg.size) - samples.points[i]))) * half)
             theta = 2 * np.pi * k / cfg.directions
