@@ -139,11 +139,13 @@ def taken_scores(logits: torch.Tensor, points: np.ndarray, directions: np.ndarra
     return logits[rows, torch.from_numpy(bins), torch.from_numpy(rc[:, 0]), torch.from_numpy(rc[:, 1])]
 
 
-def value_loss(net: RotatedFCN, rgb: torch.Tensor, cloth: torch.Tensor, points: np.ndarray, directions: np.ndarray,
-               rewards: np.ndarray) -> torch.Tensor:
-    """Huber loss of the taken drags' scores against VALUE_SCALE x their change of R."""
-    taken = taken_scores(net(rgb, cloth), points, directions)
-    return F.smooth_l1_loss(taken, torch.from_numpy(VALUE_SCALE * rewards.astype(np.float32)))
+def value_errors(logits: torch.Tensor, points: np.ndarray, directions: np.ndarray,
+                 rewards: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+    """(B,) Huber losses of the taken drags' scores against VALUE_SCALE x their change of R, and
+    the scores."""
+    taken = taken_scores(logits, points, directions)
+    measured = torch.from_numpy(VALUE_SCALE * rewards.astype(np.float32))
+    return F.smooth_l1_loss(taken, measured, reduction="none"), taken
 
 
 def train_step(net: RotatedFCN, opt: torch.optim.Optimizer, samples: Samples, rows: np.ndarray,
@@ -157,7 +159,7 @@ def train_step(net: RotatedFCN, opt: torch.optim.Optimizer, samples: Samples, ro
     cfg = net.config
     net.train()
     if settings.objective == "value":
-        loss = value_loss(net, rgb, cloth, points, directions, samples.rewards[pick])
+        loss = value_errors(net(rgb, cloth), points, directions, samples.rewards[pick])[0].mean()
     else:
         target = targets(points, directions, cfg.size, cfg.directions, settings.point_sigma, settings.angle_sigma)
         loss = loss_of(net, rgb, cloth, target)
@@ -200,9 +202,8 @@ def validate(net: RotatedFCN, samples: Samples, rows: np.ndarray, settings: Trai
         rgb, cloth = to_tensors(samples.images[pick], samples.cloth[pick])
         logits = net(rgb, cloth)
         if value:
-            taken = taken_scores(logits, samples.points[pick], samples.directions[pick])
-            measured = torch.from_numpy(VALUE_SCALE * samples.rewards[pick].astype(np.float32))
-            losses += F.smooth_l1_loss(taken, measured, reduction="none").tolist()
+            errors, taken = value_errors(logits, samples.points[pick], samples.directions[pick], samples.rewards[pick])
+            losses += errors.tolist()
             predicted += (taken / VALUE_SCALE).tolist()
             scores = logits.numpy()
         else:
