@@ -37,6 +37,7 @@ import sapien.render  # noqa: E402
 from flatten import robot_model  # noqa: E402
 from flatten.hal import Camera, Frame, Intrinsics  # noqa: E402
 
+from .brdf_lut import split_sum_brdf_lut  # noqa: E402
 from .config import SceneConfig  # noqa: E402
 
 # cv_T_sapcam: pose of the SAPIEN camera frame (x forward, y left, z up) in the OpenCV
@@ -54,6 +55,11 @@ def pose_to_matrix(pose: sapien.Pose) -> np.ndarray:
 
 def matrix_to_pose(T: np.ndarray) -> sapien.Pose:
     return sapien.Pose(np.asarray(T, dtype=np.float32))
+
+
+def brdf_lut_texture() -> sapien.render.RenderTexture:
+    """The split-sum BRDF table (brdf_lut.py) as the texture a camera samples it from."""
+    return sapien.render.RenderTexture(split_sum_brdf_lut(), 2, "R32G32Sfloat", address_mode="edge")
 
 
 def _material(rgba, roughness: float = 0.8, metallic: float = 0.0, specular: float = 0.2):
@@ -151,6 +157,8 @@ class SapienWorkcellScene:
         self.camera = scene.add_mounted_camera(
             "eye_in_hand", self.camera_link.entity, matrix_to_pose(CV_T_SAPCAM),
             cfg.width, cfg.height, np.deg2rad(cfg.fovy_deg), cfg.near, cfg.far)
+        # our own lookup table: the renderer's costs 6-8 s of CPU on each process's first frame
+        self.camera.set_texture("BRDFLUT", brdf_lut_texture())
         self.cloth_visuals: list[ClothVisual] = []
         self._markers: list[sapien.Entity] = []
 

@@ -339,6 +339,46 @@ def test_cloth_visual_normals_and_back_faces(cell):
     assert cloth.entity_id is None
 
 
+def test_the_brdf_table_is_a_mirrors_fresnel_at_zero_roughness():
+    """The split-sum table's (A, B) weigh F0 and 1 in F0 A + B. A mirror (roughness -> 0)
+    reflects along one direction, where the half vector is n, so v.h = n.v and the visibility
+    term is 1: A + B = 1 and B = (1 - n.v)^5, Schlick's Fresnel. Rougher surfaces lose some
+    light to shadowing: A + B < 1 at normal view."""
+    from backends.sapien.brdf_lut import split_sum_brdf_lut
+
+    table = split_sum_brdf_lut(size=32, samples=256)
+    n_dot_v = (np.arange(32) + 0.5) / 32
+    mirror = table[:, 0]  # the first column: roughness 1/64
+    np.testing.assert_allclose(mirror.sum(axis=1), 1.0, atol=0.02)
+    np.testing.assert_allclose(mirror[:, 1], (1 - n_dot_v) ** 5, atol=0.02)
+    assert (table[-1, 1:].sum(axis=1) < 1.0).all() and table[-1, -1].sum() < 0.9
+    assert np.isfinite(table).all() and (table >= 0).all() and not table.flags.writeable
+
+
+def test_frames_with_our_brdf_table_are_the_renderers_own(cell):
+    """The workcell's camera samples our BRDF table instead of the one SAPIEN's renderer
+    computes on its first frame (6-8 s of CPU on lavapipe). The table only weighs light from
+    an environment map, which the workcell has none of, so a second camera at the same pose
+    with the renderer's own table sees the same frame, to the bit."""
+    scene, arm = cell
+    arm.reset()
+    V, F = _wrinkled_cloth((0.47, 0.03, scene.table_top_z))
+    cloth = scene.add_cloth_visual()
+    cloth.update(V, F)
+    own = scene.scene.add_mounted_camera(
+        "renderer_table", scene.camera_link.entity, scene.camera.get_local_pose(), scene.config.width,
+        scene.config.height, np.deg2rad(scene.config.fovy_deg), scene.config.near, scene.config.far)
+    try:
+        ours = scene.capture().rgb
+        own.take_picture()
+        theirs = (np.clip(own.get_picture("Color")[..., :3], 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+    finally:
+        cloth.remove()
+        own.entity.remove_component(own)
+    assert ours.std() > 10  # a real frame (table, cloth, arm), not a blank one
+    np.testing.assert_array_equal(ours, theirs)
+
+
 def test_impedance_holds_observe_pose(cell):
     scene, arm = cell
     arm.reset(robot_model.Q_READY)
