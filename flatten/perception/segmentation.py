@@ -232,7 +232,11 @@ def _least_squares(gram: np.ndarray, moments: np.ndarray, kept: np.ndarray, n_te
 
 def _strip_pixels(h: int, w: int, b: int, step: int = 4) -> tuple[np.ndarray, np.ndarray]:
     """Rows and columns of every `step`-th pixel of the border strip `b` pixels wide
-    (plenty for 18 coefficients, and 16x cheaper than all of them)."""
+    (plenty for 18 coefficients, and 16x cheaper than all of them). A strip narrower than the
+    step is sampled at every b-th pixel instead, so that each of its four sides holds samples (at
+    64 x 64, b = 3: every 4th row missed the bottom and right sides, and the colour field fitted
+    to the top and left alone was far off in the opposite corner)."""
+    step = min(step, b)
     rows = np.arange(0, h, step)
     cols = np.arange(0, w, step)
     edge_rows = rows[(rows < b) | (rows >= h - b)]

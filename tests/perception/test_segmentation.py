@@ -148,6 +148,22 @@ def test_auto_mask_agrees_with_the_previous_implementation_on_real_photographs()
         assert iou(new, pixel_by_pixel(rgb)) >= 0.9999, path.name
 
 
+@pytest.mark.parametrize("side", [32, 48, 64, 87])
+def test_small_frames_sample_every_side_of_the_border(side):
+    """Below 88 px a side the border strip (4 % of it) is narrower than the fit's 4-pixel sample
+    step: the strip is sampled at its own width, so the table's colour field is fitted on all
+    four sides, and a cloth in the middle of a small frame (the learned policy's training frames
+    are 64 x 64) is segmented as it is at 720 x 720."""
+    s = side / 720
+    scene = SyntheticScene(size=(side, side), polygon=tuple((s * u, s * v) for u, v in example_scene().polygon))
+    image = render(scene, np.random.default_rng(side))
+    vv, uu = segmentation._strip_layout(side, side, segmentation._strip_width(SegmentParams(), side, side), True)[:2]
+    edge = max(1, round(0.04 * side))
+    for near in (vv < edge, vv >= side - edge, uu < edge, uu >= side - edge):
+        assert near.sum() >= 4
+    assert iou(segment_cloth(image.rgb), image.mask) > 0.97
+
+
 def test_strip_cache_serves_each_image_size_its_own_layout():
     rng = np.random.default_rng(5)
     images = [render(SCENES["example"], rng).rgb, render(SCENES["odd_size"], rng).rgb,
