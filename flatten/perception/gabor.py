@@ -286,11 +286,13 @@ class FastGaborBank:
             v0, v1 = box[1], box[1] + box[3]
             half = np.zeros((self.shape[0], self._n_cols), np.result_type(gray.dtype, np.complex64))
             half[v0:v1] = scipy.fft.rfft(gray[v0:v1], axis=1, workers=1)[:, : self._n_cols]
-        spectrum = scipy.fft.fft(half, axis=0, workers=1).ravel()
-        windows = spectrum[self._indices]
+        spectrum = scipy.fft.fft(half, axis=0, workers=1, overwrite_x=True).ravel()
+        windows = np.take(spectrum, self._indices)  # (the same gather as spectrum[indices], faster)
         np.conjugate(windows, out=windows, where=self._conjugate)
-        coarse = scipy.fft.ifft2(windows * self._transfers, axes=(1, 2), workers=1)
-        weighted = np.abs(coarse) * self._cloth_share(mask, box)
+        windows *= self._transfers
+        coarse = scipy.fft.ifft2(windows, axes=(1, 2), workers=1, overwrite_x=True)
+        weighted = np.abs(coarse)
+        weighted *= self._cloth_share(mask, box)
         # Block sums: W_v (rows x mv) @ A (mv x mu) @ W_u^T (mu x cols), per orientation,
         # then the inverse FFT's scale and the share's 1/255 (on the few sums, not the cells).
         sums = np.moveaxis(self._weights_v @ (weighted @ self._weights_u.T), 0, -1)
