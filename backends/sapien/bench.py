@@ -23,7 +23,7 @@ def bench_sapien(values: dict[str, Any], seconds: float = 2.0) -> list[dict[str,
              "wall_s_per_sim_s": round(cloth_only["wall_per_sim_second"], 3)}]
     with SapienWorkcell(config, CrumpleStyle(name="bench")) as cell:
         cell.make_flat()
-        cell.camera.capture()  # shader compilation happens here, outside the timing
+        cell.camera.capture()  # the first frame (its pipelines built), outside the timing
         dt, frames = 1.0 / 30.0, max(1, round(seconds * 30))
         t0 = time.perf_counter()
         for _ in range(frames):
