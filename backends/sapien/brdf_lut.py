@@ -10,7 +10,7 @@ SIGGRAPH 2013): for roughness r (texture u) and n.v (texture v), the scale A and
 which the prefiltered environment's specular light is F0 * A + B: the GGX distribution
 importance-sampled with a Hammersley set, Schlick's Fresnel, Smith-Schlick visibility with
 k = (r / 2)^2. It only weighs light from an environment map, which the workcell does not set,
-so frames are the same with either table (tests/backends/test_sapien_backend.py checks it).
+so frames are the same with either table (tests/backends/test_sapien_rigid.py checks it).
 """
 
 from __future__ import annotations
@@ -22,18 +22,18 @@ import numpy as np
 __all__ = ["LUT_SIZE", "split_sum_brdf_lut"]
 
 # The table is smooth in both arguments and sampled with linear filtering: 64 x 64 texels
-# (4 M samples, about 0.1 s here) instead of the renderer's 512 x 512.
+# (4 M samples, 0.1-0.4 s of numpy once a process) instead of the renderer's 512 x 512.
 LUT_SIZE = 64
 SAMPLES = 1024
 
 
 def _radical_inverse(i: np.ndarray) -> np.ndarray:
     """Van der Corput radical inverse in base 2 of uint32 `i` (bit reversal / 2^32)."""
-    bits = i.astype(np.uint32)
+    bits: np.ndarray = i.astype(np.uint32)
     bits = (bits << np.uint32(16)) | (bits >> np.uint32(16))
-    for shift, mask in ((1, 0x55555555), (2, 0x33333333), (4, 0x0F0F0F0F), (8, 0x00FF00FF)):
-        m = np.uint32(mask)
-        bits = ((bits & m) << np.uint32(shift)) | ((bits & ~m) >> np.uint32(shift))
+    for shift, low, high in ((1, 0x55555555, 0xAAAAAAAA), (2, 0x33333333, 0xCCCCCCCC),
+                             (4, 0x0F0F0F0F, 0xF0F0F0F0), (8, 0x00FF00FF, 0xFF00FF00)):
+        bits = ((bits & np.uint32(low)) << np.uint32(shift)) | ((bits & np.uint32(high)) >> np.uint32(shift))
     return bits.astype(np.float64) * 2.0**-32
 
 
