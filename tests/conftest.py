@@ -30,18 +30,24 @@ def synthetic_run(out: Path, monkeypatch, *overrides: str) -> dict:
     return flatten.run.run_job(cfg, out)
 
 
-# The tests that run PyBullet trials (one to four minutes each on a core, its cloth solver) or
-# other long simulations. make test's workers take tests in collection order (franky-sim's
-# group first: xdist sorts groups by size); left where they are, these came last (test_workcells)
-# and one worker ran the tail alone. Collected first, the short tests fill in behind them.
+# The longest tests, longest first (their durations in make test at 4 s and more, measured on
+# 2 cores; the order is the schedule: a long test taken last keeps one worker running alone).
+# make test's workers take tests in collection order (franky-sim's group first: xdist sorts
+# groups by size); collected first, these start first and the short tests fill in behind them.
+# None uses a module-scoped fixture, so moving them sets nothing up twice.
 LONG_FIRST = (
-    "test_oracle.py::test_oracle_flattens_faster_than_random",
-    "test_workcells.py::test_same_trial_twice_gives_the_same_results",
-    "test_workcells.py::test_quick_trial_end_to_end[pybullet",
-    "test_workcells.py::test_cli_runs_a_quick_trial_on_pybullet",
-    "test_pybullet_towel.py::test_a_drag_on_a_heavily_wrinkled_towel_stays_healthy",
-    "test_workcells.py::test_cli_runs_a_trial_and_refuses_bad_input",
-    "test_calibration.py::test_calibration_on_sapien_end_to_end_then_a_trial_uses_the_file",
+    "test_oracle.py::test_oracle_flattens_faster_than_random[pybullet",  # ~120 s
+    "test_pybullet_towel.py::test_a_drag_on_a_heavily_wrinkled_towel_stays_healthy",  # ~47 s
+    "test_oracle.py::test_oracle_flattens_faster_than_random[sapien",  # ~40 s
+    "test_pybullet_towel.py::test_a_press_on_a_flipped_corner_moves_both_layers",  # ~32 s
+    "test_workcells.py::test_same_trial_twice_gives_the_same_results[sapien",  # ~30 s
+    "test_learning.py::test_a_value_training_on_random_drags_finds_the_best_drag",  # ~27 s
+    "test_workcells.py::test_cli_runs_a_trial_and_refuses_bad_input",  # ~25 s
+    "test_pybullet_towel.py::test_layers_never_pass_through_each_other",  # ~24 s
+    "test_calibration.py::test_calibration_on_sapien_end_to_end_then_a_trial_uses_the_file",  # ~22 s
+    "test_workcells.py::test_multirun_on_both_cores_with_joblib",  # ~21 s
+    "test_workcells.py::test_cli_runs_a_quick_trial_on_pybullet",  # ~20 s
+    "test_resume.py::test_the_same_sweep_run_again_skips_finished_trials_and_redoes_the_rest",  # ~20 s
 )
 
 

@@ -26,8 +26,10 @@ def cell(request):
         with SyntheticWorkcell(gain=0.6) as workcell:
             yield workcell
         return
-    # operator=none: the flat towel, so that a reset costs a lay-flat and two captures
-    _, spec = compose_trial([f"backend={request.param}", "operator=none", "protocol=quick"])
+    # operator=none: the flat towel, so that a reset costs a lay-flat and two captures; PyBullet's
+    # on a 15 x 15 grid (the contract is the workcell's, not the grid's; ~1/6 of the solver's cost)
+    coarse = ["backend.solver.resolution=15"] if request.param == "pybullet" else []
+    _, spec = compose_trial([f"backend={request.param}", "operator=none", "protocol=quick", *coarse])
     with make_workcell(spec.backend, spec.backend_settings, spec.operator) as workcell:
         yield workcell
 

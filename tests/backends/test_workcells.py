@@ -290,12 +290,18 @@ def test_the_whole_cloths_coverage_counts_cloth_out_of_view(cell):
     cell.make_flat()
 
 
-# PyBullet's random and heuristic: one drag on the same wrinkled towel as proposed's (a drag
-# there costs ~45 s on a core; the steps after the first are the same path)
+# PyBullet's trials on a 15 x 15 towel: the same path through the framework at a sixth of the
+# cloth solver's cost (~3 ms a step against ~20 ms at the study's 25 x 25; the study's towel is
+# the physics tests' and test_oracle's); random and heuristic one drag on the towel proposed
+# gets (the steps after the first are the same path)
+PYBULLET_COARSE = "backend.solver.resolution=15"
+
+
 @pytest.mark.parametrize(("backend", "method", "overrides"), [
     ("sapien", "proposed", ()), ("sapien", "random", ()), ("sapien", "heuristic", ()),
-    ("pybullet", "proposed", ()), pytest.param("pybullet", "random", ("protocol.max_steps=1",), marks=slow),
-    pytest.param("pybullet", "heuristic", ("protocol.max_steps=1",), marks=slow)])
+    ("pybullet", "proposed", (PYBULLET_COARSE,)),
+    pytest.param("pybullet", "random", (PYBULLET_COARSE, "protocol.max_steps=1"), marks=slow),
+    pytest.param("pybullet", "heuristic", (PYBULLET_COARSE, "protocol.max_steps=1"), marks=slow)])
 def test_quick_trial_end_to_end(backend, method, overrides, tmp_path):
     cfg = compose_config(backend, f"method={method}", "operator=gentle", "trial=1", *overrides)
     record = run_job(cfg, tmp_path)
@@ -371,10 +377,13 @@ def test_an_export_of_a_simulated_trial_carries_the_whole_cloths_change_of_r(rec
     assert info["features"]["next.cloth_reward"] == {"dtype": "float32", "shape": [1], "names": None}
 
 
-# PyBullet: the gentle operator's two palm gestures and one drag (every simulator path; the
-# moderate operator's three cost 34 s a wrinkling there against 21 s)
+# SAPIEN: the moderate operator's three gestures and two drags (a state the first drag leaves
+# must come back the same for the second); PyBullet: the gentle operator's two palm gestures and
+# one drag (every simulator path), on the 15 x 15 towel (whether a run repeats does not depend on
+# the grid)
 @pytest.mark.parametrize(("backend", "operator", "overrides"), [
-    ("sapien", "moderate", ()), pytest.param("pybullet", "gentle", ("protocol.max_steps=1",), marks=slow)])
+    ("sapien", "moderate", ("protocol.max_steps=2",)),
+    pytest.param("pybullet", "gentle", (PYBULLET_COARSE, "protocol.max_steps=1"), marks=slow)])
 def test_same_trial_twice_gives_the_same_results(backend, operator, overrides, tmp_path):
     cfg = compose_config(backend, "method=random", f"operator={operator}", "trial=2", *overrides)
     a = run_job(cfg, tmp_path / "a")
@@ -393,7 +402,8 @@ def run_cli(tmp_path, *args, cwd=None, timeout=600, env=None):
 
 
 def test_cli_runs_a_trial_and_refuses_bad_input(tmp_path):
-    done = run_cli(tmp_path, "protocol=quick", "method=heuristic", "trial=0", f"hydra.run.dir={tmp_path / 'run'}")
+    done = run_cli(tmp_path, "protocol=quick", "protocol.max_steps=1", "method=heuristic", "trial=0",
+                   f"hydra.run.dir={tmp_path / 'run'}")
     assert done.returncode == 0, done.stderr[-2000:]
     summary = json.loads(done.stdout.strip().splitlines()[-1])
     assert summary["method"] == "heuristic" and (tmp_path / "run" / "results.json").is_file()

@@ -99,16 +99,19 @@ def test_paper_protocol_sweeps_operators_trials_and_methods():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("backend", "trials", "operator"), [("sapien", 2, "moderate"), ("pybullet", 1, "gentle")])
-def test_oracle_flattens_faster_than_random(backend, trials, operator):
-    """A benchmark-style comparison over quick trials on the same wrinkled towels: the figures
-    are printed; the check is on the mean gain in R per step and the final R (two towels on
-    SAPIEN; one on PyBullet, where a trial of each method costs ~1 min, its cloth solver, and
-    where the gentle operator's towel is already as crumpled as SAPIEN's moderate one: in the
-    study at 8911d91, R 0.70, flat after the oracle's 2 drags, 0.91 after random's first 3)."""
+@pytest.mark.parametrize(("backend", "towel"), [
+    ("sapien", ("operator=moderate", "first_trial=1")), ("pybullet", ("operator=gentle", "protocol.max_steps=2"))])
+def test_oracle_flattens_faster_than_random(backend, towel):
+    """A benchmark-style comparison over quick trials on the same wrinkled towel: the figures
+    are printed; the check is on the gain in R per step and the final R. On SAPIEN the moderate
+    operator's trial 1, the one of its first two towels with anything to flatten (in the study
+    at 871d3e5 trial 0 began at R 0.987 and no method moved it; trial 1 at 0.860: the oracle
+    0.984 after 3 drags, random 0.861). On PyBullet, where a trial of each method costs ~1 min
+    (its cloth solver), the gentle operator's trial 0, already as crumpled as SAPIEN's moderate
+    one, two drags each (in the study at 8911d91: R 0.70, flat after the oracle's 2 drags, 0.90
+    after random's 2)."""
     done = subprocess.run([sys.executable, "-m", "flatten.bench", "methods", f"backend={backend}", "methods=oracle,random",
-                           f"trials={trials}", f"operator={operator}"], cwd=REPO, capture_output=True, text=True,
-                          timeout=1500)
+                           "trials=1", *towel], cwd=REPO, capture_output=True, text=True, timeout=1500)
     assert done.returncode == 0, done.stderr[-2000:]
     rows = {r["method"]: r for r in map(json.loads, done.stdout.strip().splitlines())}
     for r in rows.values():
