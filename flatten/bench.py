@@ -20,14 +20,31 @@ os.environ.update({k: os.environ.get(k, "1") for k in ("OMP_NUM_THREADS", "OPENB
 
 import json  # noqa: E402
 import sys
+from pathlib import Path
 
 from flatten.cli import UsageError, dataclass_from, fail, parse_overrides, take_group
 from flatten.perception.gabor import GaborParams
 
 
+def current_cpu() -> int | None:
+    """The CPU this process runs on now (/proc/self/stat's 39th field), None where unknown."""
+    try:
+        stat = Path("/proc/self/stat").read_text()
+        return int(stat[stat.rindex(")") + 2:].split()[36])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def core_to_pin(allowed: set[int], current: int | None) -> int:
+    """The CPU the scheduler started us on (it picks an idle one, so two benches started side by
+    side land on different cores), else the first allowed (`taskset -c N` chooses it)."""
+    return current if current in allowed else min(allowed)
+
+
 def pin_to_one_core() -> None:
     if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+        allowed = os.sched_getaffinity(0)
+        os.sched_setaffinity(0, {core_to_pin(allowed, current_cpu())})
 
 
 def main(argv: list[str]):

@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -61,6 +62,22 @@ def test_bench_perception_prints_figures():
     # the photographs of ../shared/real-cloth too, where they are (the bench skips them otherwise)
     photographs = {row["frame"] for row in rows} - {"synthetic"}
     assert photographs == ({"trtm/shirt_000000.real_color.png", "clopema/cloC01158.png"} if REAL_CLOTH.is_dir() else set())
+
+
+def test_a_bench_stays_on_the_core_it_was_given_or_started_on():
+    """A bench is pinned to the one CPU `taskset -c N` gave, and otherwise to the one it runs on
+    (two benches side by side, as make test's workers start them, are not both put on CPU 0)."""
+    from flatten.bench import core_to_pin
+
+    assert core_to_pin({0, 1}, 1) == 1 and core_to_pin({0, 1}, 0) == 0
+    assert core_to_pin({1}, 0) == 1 and core_to_pin({2, 3}, None) == 2
+    code = ("import os; from flatten.bench import current_cpu, pin_to_one_core; before = current_cpu(); "
+            "pin_to_one_core(); print(before, *sorted(os.sched_getaffinity(0)))")
+    for cpu in sorted(os.sched_getaffinity(0)):
+        done = subprocess.run(["taskset", "-c", str(cpu), sys.executable, "-c", code], cwd=REPO, capture_output=True,
+                              text=True, timeout=60)
+        assert done.returncode == 0, done.stderr
+        assert done.stdout.split() == [str(cpu), str(cpu)]  # /proc/self/stat read right
 
 
 def test_stage_clock_counts_each_second_once_in_the_innermost_stage():
