@@ -290,10 +290,10 @@ def test_the_whole_cloths_coverage_counts_cloth_out_of_view(cell):
     cell.make_flat()
 
 
-# PyBullet's trials on a 15 x 15 towel: the same path through the framework at a sixth of the
-# cloth solver's cost (~3 ms a step against ~20 ms at the study's 25 x 25; the study's towel is
-# the physics tests' and test_oracle's); random and heuristic one drag on the towel proposed
-# gets (the steps after the first are the same path)
+# PyBullet's trials on a 15 x 15 towel: the same path through the framework for a fraction of
+# the cloth solver's cost (its step grows as ~n^3.5, conf/backend/pybullet.yaml; a gentle trial
+# here ~10 s against ~60 s at the study's 25 x 25, which the physics tests and test_oracle
+# keep); random and heuristic one drag (the steps after the first are the same path)
 PYBULLET_COARSE = "backend.solver.resolution=15"
 
 
