@@ -58,11 +58,15 @@ class StepStrip:
 
     def _add(self, rgb: np.ndarray, label: str) -> None:
         tile = cv2.resize(rgb, (self.tile, self.tile), interpolation=cv2.INTER_AREA)
+        # white on a darkened band: readable on the light table and on the overlay's colours alike
+        (width, _), _ = cv2.getTextSize(label, cv2.FONT_HERSHEY_SIMPLEX, 0.5, 1)
+        tile[:26, : width + 12] //= 3
         cv2.putText(tile, label, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
         self.tiles.append(tile)
 
     def image(self) -> np.ndarray:
-        tiles = self.tiles + [np.zeros_like(self.tiles[0])] * (-len(self.tiles) % self.per_row)
+        """The tiles in rows of `per_row`, the last row filled out with white."""
+        tiles = self.tiles + [np.full_like(self.tiles[0], 255)] * (-len(self.tiles) % self.per_row)
         rows = [np.hstack(tiles[i : i + self.per_row]) for i in range(0, len(tiles), self.per_row)]
         return np.vstack(rows)
 
