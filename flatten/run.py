@@ -60,7 +60,7 @@ class StepStrip:
         tile = cv2.resize(rgb, (self.tile, self.tile), interpolation=cv2.INTER_AREA)
         # white on a darkened band: readable on the light table and on the overlay's colours alike
         (width, _), _ = cv2.getTextSize(label, cv2.FONT_HERSHEY_SIMPLEX, 0.5, 1)
-        tile[:26, : width + 12] //= 3
+        tile[:26, : width + 12] = tile[:26, : width + 12] // 3
         cv2.putText(tile, label, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
         self.tiles.append(tile)
 
