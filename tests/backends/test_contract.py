@@ -27,7 +27,7 @@ def cell(request):
             yield workcell
         return
     # operator=none: the flat towel, so that a reset costs a lay-flat and two captures; PyBullet's
-    # on a 15 x 15 grid (the contract is the workcell's, not the grid's; ~1/6 of the solver's cost)
+    # on a 15 x 15 grid (the contract is the workcell's, not the grid's; a quarter of the solver's cost a step)
     coarse = ["backend.solver.resolution=15"] if request.param == "pybullet" else []
     _, spec = compose_trial([f"backend={request.param}", "operator=none", "protocol=quick", *coarse])
     with make_workcell(spec.backend, spec.backend_settings, spec.operator) as workcell:
