@@ -39,7 +39,7 @@ import numpy as np
 from gymnasium import spaces
 
 from flatten.geometry import depth_at, direction_to_base, invert, pixel_to_base
-from flatten.hal import DragResult, Frame, Workcell
+from flatten.hal import BackendError, DragResult, Frame, Workcell
 from flatten.metrics import coverage, is_flat, relative_coverage, share_in_view
 from flatten.perception import NoClothError
 from flatten.perception.segmentation import SegmentParams, segment_cloth
@@ -47,6 +47,13 @@ from flatten.policies.base import Action, Observation, Privileged
 from flatten.trial import NoObserver, ProtocolParams, StepRecord, TrialObserver
 
 ENV_ID = "flatten/Flatten-v0"
+FOLLOW_MOVES = 2  # (protocol.view follow) observe-pose moves at most, per capture
+
+
+def view_centre(frame: Frame, table_z: float) -> np.ndarray:
+    """The table point (base frame) under the image's principal point."""
+    k = frame.intrinsics
+    return pixel_to_base((k.cx, k.cy), k, frame.base_T_cam, table_z)
 
 
 class FlattenEnv(gymnasium.Env):
@@ -83,6 +90,7 @@ class FlattenEnv(gymnasium.Env):
         self.relative_coverages: list[float] = []
         self.cloth_coverages: list[float] = []  # the whole cloth's R, where the workcell knows it
         self.cloth_in_view: list[float] = []  # the share of it the camera sees, likewise
+        self.view_centres: list[list[float]] = []  # the table point under the image's centre, each capture
         self.steps = 0
         self.refused: list[tuple[float, float]] = []  # this step's refused operation points
         self.stop_reason = ""  # "" while the episode runs
@@ -90,11 +98,33 @@ class FlattenEnv(gymnasium.Env):
 
     # --- the protocol's steps -----------------------------------------------------------
     def _look(self, step: int, stage: str) -> float:
-        frame = self.workcell.observe()
-        mask = segment_cloth(frame.rgb, self.segment)
+        frame, mask = self._capture()
+        if self.protocol.view == "follow":
+            for _ in range(FOLLOW_MOVES):  # one move keeps up with a drag; a second settles a far slide
+                centre = self._cloth_centre_off_view(frame, mask)
+                if centre is None or self.workcell.arm.observe_over(centre) is not None:
+                    break
+                frame, mask = self._capture()
         self.observer.on_frame(step, stage, frame, mask)
         self._frame, self._mask = frame, mask
+        self.view_centres.append([float(x) for x in view_centre(frame, self.workcell.table_z)[:2]])
         return coverage(mask)
+
+    def _capture(self) -> tuple[Frame, np.ndarray]:
+        frame = self.workcell.observe()
+        return frame, segment_cloth(frame.rgb, self.segment)
+
+    def _cloth_centre_off_view(self, frame: Frame, mask: np.ndarray) -> tuple[float, float] | None:
+        """The table point (x, y) under the segmented cloth's centre of mass, when it lies more
+        than protocol.follow_tolerance_m from the one under the image's centre; else None."""
+        vv, uu = np.nonzero(mask)
+        if uu.size == 0:
+            return None
+        centre = pixel_to_base((float(uu.mean()), float(vv.mean())), frame.intrinsics, frame.base_T_cam,
+                               self.workcell.table_z)
+        if np.linalg.norm(centre[:2] - view_centre(frame, self.workcell.table_z)[:2]) <= self.protocol.follow_tolerance_m:
+            return None
+        return float(centre[0]), float(centre[1])
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict, dict]:
         """Steps 1-3. The wrinkling draws from `options["rng"]` (a np.random.Generator, as the
@@ -104,8 +134,11 @@ class FlattenEnv(gymnasium.Env):
         if not isinstance(rng, np.random.Generator):
             raise ValueError(f"options['rng'] must be a numpy.random.Generator, got {type(rng).__name__}")
         self.coverages, self.relative_coverages, self.refused = [], [], []
-        self.cloth_coverages, self.cloth_in_view = [], []
+        self.cloth_coverages, self.cloth_in_view, self.view_centres = [], [], []
         self.steps, self.stop_reason, self.success = 0, "", False
+        refusal = self.workcell.arm.observe_over(None)  # every trial starts from the configured view
+        if refusal:
+            raise BackendError(f"the configured observe pose: {refusal}")
         self.workcell.make_flat()  # 1
         self.full_coverage = self._look(0, "flat")  # 2
         if self.full_coverage <= 0:

@@ -82,3 +82,4 @@ def _keep(env: FlattenEnv, result: TrialResult) -> None:
     result.steps = env.steps
     result.coverage, result.relative_coverage = list(env.coverages), list(env.relative_coverages)
     result.cloth_relative_coverage, result.cloth_in_view = list(env.cloth_coverages), list(env.cloth_in_view)
+    result.view_centre = [list(c) for c in env.view_centres]

@@ -35,6 +35,15 @@ class ProtocolParams:
     # collection, "drag the flat cloth once" checks); `success` is then whether the final R is
     # above flat_threshold (never for a bad view or a workcell in trouble), stop_reason max_steps.
     stop_at_flat: bool = True
+    # Where the camera looks from at each capture (steps 2 and 6). "follow": the observe pose
+    # moves, at its height, over the cloth's centre of mass in the image whenever that lies more
+    # than follow_tolerance_m from the view's centre, and captures again: a towel slides whole
+    # under a drag (a finger's grip is ~30 x the table's), and with a fixed view it slid out and
+    # counted as lost coverage (the proposed method's final share in view was 0.65 on SAPIEN).
+    # "fixed": the backend's observe pose every time (the studies before 2026-12-22). An arm that
+    # cannot move its observe pose (the real cell's taught one) keeps it either way.
+    view: str = "follow"
+    follow_tolerance_m: float = 0.03
 
     def __post_init__(self) -> None:
         if self.max_steps < 1:
@@ -51,6 +60,10 @@ class ProtocolParams:
             raise ValueError(f"protocol.max_refusals must be >= 1, got {self.max_refusals}")
         if not isinstance(self.stop_at_flat, bool):
             raise ValueError(f"protocol.stop_at_flat must be true or false, got {self.stop_at_flat!r}")
+        if self.view not in ("follow", "fixed"):
+            raise ValueError(f"protocol.view must be follow or fixed, got {self.view!r}")
+        if not self.follow_tolerance_m > 0:
+            raise ValueError(f"protocol.follow_tolerance_m must be positive, got {self.follow_tolerance_m}")
 
 
 @dataclass
@@ -85,6 +98,9 @@ class TrialResult:
     # ... and the share of its projected area inside the camera's image at each capture
     # (flatten.metrics.share_in_view): R / share is what a camera seeing the whole table measures
     cloth_in_view: list[float] = field(default_factory=list)
+    # The table point (x, y, base frame, m) under the image's centre at each capture: where the
+    # camera looked from (protocol.view follow moves it with the cloth).
+    view_centre: list[list[float]] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)

@@ -186,3 +186,45 @@ def test_the_oracle_without_a_mesh_is_one_line():
         run_trial(SyntheticWorkcell(gain=0.6, mesh=False), make_policy("oracle"), ProtocolParams(max_steps=1),
                   SegmentParams(), np.random.default_rng(0))
     assert "\n" not in str(err.value)
+
+
+@pytest.mark.slow
+def test_the_view_follows_a_towel_that_a_drag_slid_whole():
+    """Coulomb with the towel (conf/cloth/towel.yaml): the fingertip's grip at 4 N, up to
+    (1.1 - 0.26) x 4 = 3.4 N, is ~30 x what holds the 0.48 N towel on the table (0.125 N), so
+    each 8 cm drag slides the flat towel whole about 8 cm. Three drags along the image's +u
+    (the base's -y) take its far edge 0.175 + 0.24 = 0.415 m off the middle of the fixed
+    view, which ends 0.345 m out: that camera would see ~80 % of it. With protocol.view follow
+    the observe pose moves with the towel, so the whole towel stays in view at every capture
+    and R stays flat, and the view's centre has moved with the towel."""
+    from flatten.env import make_env, view_centre
+    from flatten.geometry import invert
+    from flatten.metrics import share_in_view
+
+    env = make_env("sapien", ["operator=none", "protocol=quick", "protocol.stop_at_flat=false"])
+    try:
+        assert env.protocol.view == "follow"
+        obs, info = env.reset(seed=0)
+        fixed_pose = info["base_T_cam"].copy()
+        start = view_centre(env._frame, env.workcell.table_z)
+        for _ in range(3):
+            obs, _, _, _, info = env.step(on_cloth(info))
+        truth = env.workcell.ground_truth()
+        fixed_share = share_in_view(truth["vertices"], truth["faces"], info["intrinsics"], invert(fixed_pose))
+        moved = np.asarray(env.view_centres[-1]) - start[:2]
+        print(f"sapien, 3 drags of 8 cm along -y: R {[round(r, 3) for r in env.relative_coverages]}, share in "
+              f"view {[round(s, 3) for s in env.cloth_in_view]}, the view moved {np.round(moved, 3).tolist()} m, "
+              f"the fixed view would see {fixed_share:.3f}")
+        assert min(env.cloth_in_view) >= 0.98
+        assert fixed_share < 0.9  # the drags did take the towel out of the fixed view
+        assert moved[1] < -0.15 and abs(moved[0]) < 0.05
+        assert info["R"] >= 0.97
+    finally:
+        env.close()
+
+
+def test_the_view_protocol_is_checked():
+    with pytest.raises(ValueError, match="protocol.view must be follow or fixed"):
+        ProtocolParams(view="wide")
+    with pytest.raises(ValueError, match="protocol.follow_tolerance_m must be positive"):
+        ProtocolParams(follow_tolerance_m=0.0)

@@ -286,6 +286,7 @@ class ImpedanceArm(hal.Arm):
         self.target_twist = np.zeros(6)
         self.target_accel = np.zeros(6)
         self.controller.q_nullspace = q.copy()
+        self._observe_xy = (float(cfg.observe_xy[0]), float(cfg.observe_xy[1]))  # observe_over moves it
         self._q_observe: np.ndarray | None = None
 
     # --- state ----------------------------------------------------------------------------
@@ -348,8 +349,24 @@ class ImpedanceArm(hal.Arm):
     def observe_camera_pose(self) -> np.ndarray:
         """base_T_cam wanted at the observe pose: straight down, `observe_height` up."""
         c = self.config
-        p = [c.observe_xy[0], c.observe_xy[1], self.table_top_z + c.observe_height]
+        p = [self._observe_xy[0], self._observe_xy[1], self.table_top_z + c.observe_height]
         return look_down_pose(p, c.observe_image_up)
+
+    def observe_over(self, xy: tuple[float, float] | None) -> str | None:
+        """hal.Arm.observe_over: the observe pose over `xy` if inverse kinematics reaches it
+        (the table's extent does not bound it: the camera may look past the table's edge)."""
+        c = self.config
+        new = (float(c.observe_xy[0]), float(c.observe_xy[1])) if xy is None else (float(xy[0]), float(xy[1]))
+        if new == self._observe_xy:
+            return None
+        kept = self._observe_xy, self._q_observe
+        self._observe_xy, self._q_observe = new, None
+        try:
+            self.observe_configuration()
+        except IKError:
+            self._observe_xy, self._q_observe = kept
+            return f"the observe pose over ({new[0]:.3f}, {new[1]:.3f}) m is out of the arm's reach"
+        return None
 
     def observe_pose(self) -> np.ndarray:
         """base_T_tool of the observe pose."""

@@ -9,6 +9,8 @@ protocol:
   on_unreachable: next          # a drag the arm refuses: ask the method again (its next point); stop: end the trial
   max_refusals: 10              # (on_unreachable: next) refused points a step, at most
   stop_at_flat: true            # stop once R > flat_threshold; false: always max_steps drags
+  view: follow                  # follow: the observe pose moves over the cloth when it slid; fixed: never moves
+  follow_tolerance_m: 0.03      # (view: follow) how far the cloth's centre may lie from the view's before it moves
 
 # With -m, the paper's study: every operator x 5 trials x every automatic method
 # (names on the command line replace these, e.g. -m method=human operator=alex on a real cell).

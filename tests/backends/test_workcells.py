@@ -490,3 +490,22 @@ def test_home_comes_back_to_the_observe_pose_from_a_contorted_arm(cell):
     finally:
         arm.config.observe_rot_tol = impossible
     arm.reset()
+
+
+def test_the_observe_pose_moves_over_a_point_in_reach_and_refuses_one_out_of_it(cell):
+    """protocol.view follow moves the observe pose at its height: the camera then looks down
+    over the new point (within home()'s 3 mm); a point the arm cannot reach is refused in one
+    line and the pose stays where it was; None goes back to the configured one."""
+    from flatten.env import view_centre
+
+    cell.make_flat()
+    arm = cell.arm
+    try:
+        assert arm.observe_over((0.5, -0.2)) is None
+        np.testing.assert_allclose(view_centre(cell.observe(), cell.table_z)[:2], (0.5, -0.2), atol=3e-3)
+        refusal = arm.observe_over((1.6, 0.0))
+        assert refusal and refusal.endswith("is out of the arm's reach") and "\n" not in refusal
+        np.testing.assert_allclose(view_centre(cell.observe(), cell.table_z)[:2], (0.5, -0.2), atol=3e-3)
+    finally:
+        assert arm.observe_over(None) is None
+    np.testing.assert_allclose(view_centre(cell.observe(), cell.table_z)[:2], arm.config.observe_xy, atol=3e-3)
