@@ -88,6 +88,7 @@ class Trial:
     has_provenance: bool = False  # results.json has `provenance` (older ones do not)
     commit: str | None = None
     dirty: bool | None = None
+    view: str = "fixed"  # the protocol's camera view (protocol.view; results older than it: fixed)
     # the whole cloth's R at each capture (results.json's cloth_relative_coverage: a simulator's
     # mesh, in view or not) and the share of it in the camera's view (cloth_in_view); empty for a
     # real cell and for results older than the fields
@@ -191,6 +192,7 @@ def load_trial(path: Path) -> Trial:
         raise ValueError(f"steps is not a non-negative integer ({steps!r})")
     protocol = (data.get("config") or {}).get("protocol") or {}
     max_steps = protocol.get("max_steps") if isinstance(protocol, dict) else None
+    view = protocol.get("view", "fixed") if isinstance(protocol, dict) else "fixed"
     whole, in_view = data.get("cloth_relative_coverage") or [], data.get("cloth_in_view") or []
     for key, values in (("cloth_relative_coverage", whole), ("cloth_in_view", in_view)):
         # (absent from older results and real cells)
@@ -210,7 +212,7 @@ def load_trial(path: Path) -> Trial:
                  backend=str(data.get("backend", "")),
                  seed=data["seed"] if isinstance(data.get("seed"), int) else None,
                  has_provenance=isinstance(provenance, dict), commit=commit if isinstance(commit, str) and commit else None,
-                 dirty=dirty if isinstance(dirty, bool) else None,
+                 dirty=dirty if isinstance(dirty, bool) else None, view=str(view),
                  cloth_relative_coverage=[float(x) for x in whole], cloth_in_view=[float(x) for x in in_view])
 
 
@@ -428,13 +430,25 @@ def provenance_warning(trials: list[Trial]) -> str | None:
     return f"warning: trials {' and '.join(parts)}: they may not have run the same code"
 
 
+def view_warning(trials: list[Trial]) -> str | None:
+    """A line when the trials' cameras did not all look the same way (protocol.view), else None."""
+    views = Counter(t.view for t in trials)
+    if len(views) < 2:
+        return None
+    return (f"warning: trials with different camera views ({', '.join(f'{v} x{n}' for v, n in sorted(views.items()))}): "
+            "a fixed view counts cloth that slid out of it as lost coverage, a following one does not")
+
+
 def provenance_markdown(trials: list[Trial]) -> list[str]:
     lines = ["", "## Provenance", "", "The commit each trial ran from (results.json's `provenance`; +dirty: with "
              "uncommitted changes to tracked files).", "", "| commit | trials |", "|---|---:|"]
     lines += [f"| {o} | {n} |" for o, n in origins(trials)]
-    warning = provenance_warning(trials)
-    if warning:
-        lines += ["", f"**{warning}**"]
+    views = Counter(t.view for t in trials)
+    lines += ["", "The camera's view (`protocol.view`; results older than it ran with a fixed one): "
+              + ", ".join(f"{v} x{n}" for v, n in sorted(views.items())) + "."]
+    for warning in (provenance_warning(trials), view_warning(trials)):
+        if warning:
+            lines += ["", f"**{warning}**"]
     return lines
 
 
@@ -581,9 +595,9 @@ def write_report(dirs: Sequence[Path], out: Path, warn=None) -> tuple[list[dict[
         if bad:
             raise UsageError(f"no readable results.json under {where} ({len(bad)} bad file(s), first: {bad[0][0]}: {bad[0][1]})")
         raise UsageError(f"no results.json under {where}")
-    mixed = provenance_warning(trials)
-    if mixed and warn is not None:
-        warn(mixed)
+    for mixed in (provenance_warning(trials), view_warning(trials)):
+        if mixed and warn is not None:
+            warn(mixed)
     cut = label_difficulty(trials)
     rows, paired = table(trials), paired_table(trials)
     out.mkdir(parents=True, exist_ok=True)

@@ -286,12 +286,14 @@ def test_results_without_the_whole_cloth_have_no_such_section(sweep):
     assert "whole cloth" not in (sweep / "report.md").read_text()
 
 
-def write_trial(d, trial, provenance=None):
+def write_trial(d, trial, provenance=None, view=None):
     d.mkdir(parents=True)
     data = {"backend": "sapien", "method": "random", "operator": "gentle", "trial": trial, "steps": 1,
             "success": True, "stop_reason": "flat", "relative_coverage": [0.9, 0.995], "complete": True}
     if provenance is not None:
         data["provenance"] = provenance
+    if view is not None:
+        data["config"] = {"protocol": {"max_steps": 20, "view": view}}
     (d / "results.json").write_text(json.dumps(data))
 
 
@@ -332,6 +334,26 @@ def test_the_report_names_the_commits_and_warns_when_they_differ(tmp_path):
     write_report([one], one, warn=warnings.append)
     assert warnings == ["warning: trials 1 from a tree with uncommitted changes: they may not have run the same code"]
     assert "| aaaaaaa+dirty | 1 |" in (one / "report.md").read_text()
+
+
+def test_the_report_says_which_camera_view_its_trials_ran_with_and_warns_when_they_differ(tmp_path):
+    a = {"commit": "a" * 40, "dirty": False, "versions": versions()}
+    mixed = tmp_path / "mixed"
+    write_trial(mixed / "0", 0, a, view="follow")
+    write_trial(mixed / "1", 1, a, view="follow")
+    write_trial(mixed / "2", 2, a)  # older than protocol.view: a fixed view
+    warnings: list[str] = []
+    write_report([mixed], mixed, warn=warnings.append)
+    md = (mixed / "report.md").read_text()
+    assert "ran with a fixed one): fixed x1, follow x2." in md
+    (warning,) = warnings
+    assert warning.startswith("warning: trials with different camera views (fixed x1, follow x2)")
+    assert f"**{warning}**" in md
+    one = tmp_path / "one"
+    write_trial(one / "0", 0, a, view="follow")
+    warnings.clear()
+    write_report([one], one, warn=warnings.append)
+    assert warnings == [] and "follow x1." in (one / "report.md").read_text()
 
 
 def test_results_without_or_with_a_malformed_provenance_still_load(tmp_path):
