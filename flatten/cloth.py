@@ -14,6 +14,8 @@ import math
 from dataclasses import dataclass, fields
 from typing import Protocol
 
+import numpy as np
+
 GRAVITY = 9.81  # m/s^2
 
 # What real woven and terry fabrics span (the sources are in conf/cloth/towel.yaml); a value
@@ -106,6 +108,31 @@ def bending_yield_slack(spec: ClothSpec, spacing_m: float, reference_angle_rad: 
     """
     half_width_over_b = spec.bending_hysteresis_per_m / 2.0  # HB / B
     return half_width_over_b * spacing_m ** 2 * reference_angle_rad / 8.0
+
+
+def cantilever_chord_angle(length_m: float, bending_length_m: float) -> float:
+    """Peirce's cantilever test as the heavy elastica says it ends: a strip clamped
+    horizontally with `length_m` free, bending length c = (G / w)^(1/3), droops until
+    G theta'' = -w (L - s) cos(theta); returns the angle (deg) of the chord from the clamp to
+    the tip below the horizontal (41.5 deg at L = 2c: how the test defines c)."""
+    from scipy.integrate import solve_bvp
+
+    c3, n = bending_length_m ** 3, 200
+    s = np.linspace(0.0, length_m, n)
+    guess = np.vstack([np.linspace(0.0, 0.3, n), np.full(n, 0.3 / length_m)])
+    found = solve_bvp(lambda s, y: np.vstack([y[1], -(length_m - s) * np.cos(y[0]) / c3]),
+                      lambda a, b: np.array([a[0], b[1]]), s, guess, tol=1e-8, max_nodes=100_000)
+    if not found.success:
+        raise ValueError(f"the elastica of a {length_m} m cantilever did not solve: {found.message}")
+    theta = found.sol(s)[0]
+    return math.degrees(math.atan2(float(np.trapezoid(np.sin(theta), s)), float(np.trapezoid(np.cos(theta), s))))
+
+
+def peirce_bending_length(length_m: float, chord_angle_deg: float) -> float:
+    """The bending length (m) Peirce's formula reads off a cantilever of `length_m` whose
+    chord drooped `chord_angle_deg`: c = L (cos(theta / 2) / (8 tan(theta)))^(1/3)."""
+    t = math.radians(chord_angle_deg)
+    return length_m * (math.cos(t / 2) / (8 * math.tan(t))) ** (1 / 3)
 
 
 @dataclass(frozen=True)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 from pathlib import Path
 
@@ -17,7 +18,7 @@ from backends.sapien.workcell import slide_palms  # noqa: E402
 from backends.warp_cloth.bench import bench_cloth  # noqa: E402
 from backends.warp_cloth.cloth import WarpCloth  # noqa: E402
 from backends.warp_cloth.params import ClothParams, Finger  # noqa: E402
-from flatten.cloth import ClothSpec, pressed_stack_motion  # noqa: E402
+from flatten.cloth import ClothSpec, cantilever_chord_angle, peirce_bending_length, pressed_stack_motion  # noqa: E402
 from flatten.operators import CrumpleMotion, Palm, PalmGesture  # noqa: E402
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
@@ -183,6 +184,43 @@ def test_the_towels_parameters_are_the_defaults():
     assert ClothParams.from_spec(ClothSpec()) == ClothParams()
     cotton = ClothParams.from_spec(ClothSpec(**yaml.safe_load((CONF / "cloth" / "cotton.yaml").read_text())))
     assert cotton.mass_kg == pytest.approx(0.15 * 0.35 ** 2) and cotton.bend_compliance > ClothParams().bend_compliance
+
+
+def hang_flap(cloth: WarpCloth, flap_m: float, seconds: float = 4.0) -> tuple[float, float]:
+    """Peirce's cantilever on the cloth: all of it but the last `flap_m` along x held still,
+    lifted clear of the table; the flap hangs. (free length from the clamp, chord angle deg)."""
+    x = cloth.positions() + [0.0, 0.0, 0.3]
+    cloth.set_positions(x)
+    tip_x = x[:, 0].max()
+    held = np.nonzero(x[:, 0] < tip_x - flap_m - 1e-6)[0]
+    clamp_x = x[held, 0].max()
+    for _ in range(round(seconds / DT)):
+        cloth.grab(held, x[held])
+        cloth.step(DT)
+    cloth.release()
+    y = cloth.positions()
+    tip = (np.abs(x[:, 0] - tip_x) < 1e-6) & (np.abs(x[:, 1] - x[:, 1].mean()) < 0.1)  # not the free corners
+    drop = x[held, 2].mean() - y[tip, 2].mean()
+    return tip_x - clamp_x, math.degrees(math.atan2(drop, y[tip, 0].mean() - clamp_x))
+
+
+@pytest.mark.xfail(strict=True, reason="the skip-one bending springs have no stiffness at the few degrees a hinge "
+                   "turns in a drape (energy ~ t^4, matched to the cloth at a right angle): the flap hangs at 87 deg, "
+                   "a bending length of 1.0 cm against the towel's 3 cm (branch wip/hinge-bending: 2.7 cm)")
+def test_a_cantilevered_flap_droops_as_peirces_test_says(cloth, params):
+    """Peirce's cantilever (ASTM D1388), the measurement the towel's bending length comes from:
+    a strip of free length L clamped horizontally droops, by the heavy elastica, to a chord angle
+    that depends on L / c only (41.5 deg at L = 2c). Hanging the last 6 cm of the towel, the angle
+    read back through Peirce's formula must give the towel's c = 3 cm within 15 % (the grid's
+    9 mm cells: 7 hinges over the flap)."""
+    free, angle = hang_flap(cloth, 0.06)
+    spec = ClothSpec()
+    c = peirce_bending_length(free, angle)
+    print(f"\nflap of {free * 100:.2f} cm: chord {angle:.1f} deg (the elastica with c = "
+          f"{spec.bending_length_m * 100:.1f} cm: {cantilever_chord_angle(free, spec.bending_length_m):.1f} deg), "
+          f"bending length {c * 100:.2f} cm")
+    assert c == pytest.approx(spec.bending_length_m, rel=0.15)
+    assert cloth.health() is None
 
 
 @pytest.mark.parametrize("start, direction", [((0.0, 0.115), (0.0, 1.0)), ((0.115, 0.03), (1.0, 0.0)),
