@@ -251,7 +251,7 @@ def label_difficulty(trials: list[Trial]) -> float | None:
     return (max(hard) + min(easy)) / 2 if easy and hard else None
 
 
-def _mean(xs: Sequence[float]) -> float | None:
+def mean_or_none(xs: Sequence[float]) -> float | None:
     return float(np.mean(xs)) if len(xs) else None
 
 
@@ -260,7 +260,7 @@ def _std(xs: Sequence[float]) -> float | None:
     return float(np.std(xs, ddof=1)) if len(xs) >= 2 else None
 
 
-def _ci95(xs: Sequence[float]) -> float | None:
+def ci95(xs: Sequence[float]) -> float | None:
     """Half-width of the 95 % confidence interval of the mean (Student's t); None below two values."""
     if len(xs) < 2:
         return None
@@ -282,21 +282,21 @@ def summarize(trials: list[Trial]) -> dict[str, Any]:
     hard_unbounded = [t.counted_steps_unbounded for t in seen if t.difficulty == "hard"]
     return {
         "trials": len(kept), "easy": len(easy), "hard": len(hard),
-        "easy_steps_mean": _mean(easy), "easy_steps_std": _std(easy), "easy_steps_ci95": _ci95(easy),
-        "hard_steps_mean": _mean(hard), "hard_steps_std": _std(hard), "hard_steps_ci95": _ci95(hard),
-        "steps_mean": _mean(steps), "steps_std": _std(steps), "steps_ci95": _ci95(steps),
-        "steps_92_mean": _mean(steps_92), "steps_92_std": _std(steps_92), "steps_92_ci95": _ci95(steps_92),
-        "success_rate": _mean([float(t.success) for t in kept]),
-        "success_rate_92": _mean([float(t.success_92) for t in kept]),
-        "final_R_mean": _mean([t.final_R for t in kept]),
+        "easy_steps_mean": mean_or_none(easy), "easy_steps_std": _std(easy), "easy_steps_ci95": ci95(easy),
+        "hard_steps_mean": mean_or_none(hard), "hard_steps_std": _std(hard), "hard_steps_ci95": ci95(hard),
+        "steps_mean": mean_or_none(steps), "steps_std": _std(steps), "steps_ci95": ci95(steps),
+        "steps_92_mean": mean_or_none(steps_92), "steps_92_std": _std(steps_92), "steps_92_ci95": ci95(steps_92),
+        "success_rate": mean_or_none([float(t.success) for t in kept]),
+        "success_rate_92": mean_or_none([float(t.success_92) for t in kept]),
+        "final_R_mean": mean_or_none([t.final_R for t in kept]),
         "excluded": len(trials) - len(kept),
-        "cloth_trials": len(whole), "final_cloth_R_mean": _mean([t.cloth_relative_coverage[-1] for t in whole]),
-        "view_trials": len(seen), "final_in_view_mean": _mean([t.cloth_in_view[-1] for t in seen]),
-        "success_rate_unbounded": _mean([float(t.flat_unbounded_at is not None) for t in seen]),
-        "steps_unbounded_mean": _mean(steps_unbounded), "steps_unbounded_ci95": _ci95(steps_unbounded),
-        "easy_steps_unbounded_mean": _mean(easy_unbounded), "easy_steps_unbounded_ci95": _ci95(easy_unbounded),
-        "hard_steps_unbounded_mean": _mean(hard_unbounded), "hard_steps_unbounded_ci95": _ci95(hard_unbounded),
-        "final_unbounded_R_mean": _mean([t.unbounded_R[-1] for t in seen]),
+        "cloth_trials": len(whole), "final_cloth_R_mean": mean_or_none([t.cloth_relative_coverage[-1] for t in whole]),
+        "view_trials": len(seen), "final_in_view_mean": mean_or_none([t.cloth_in_view[-1] for t in seen]),
+        "success_rate_unbounded": mean_or_none([float(t.flat_unbounded_at is not None) for t in seen]),
+        "steps_unbounded_mean": mean_or_none(steps_unbounded), "steps_unbounded_ci95": ci95(steps_unbounded),
+        "easy_steps_unbounded_mean": mean_or_none(easy_unbounded), "easy_steps_unbounded_ci95": ci95(easy_unbounded),
+        "hard_steps_unbounded_mean": mean_or_none(hard_unbounded), "hard_steps_unbounded_ci95": ci95(hard_unbounded),
+        "final_unbounded_R_mean": mean_or_none([t.unbounded_R[-1] for t in seen]),
     }
 
 
@@ -334,8 +334,8 @@ def paired_table(trials: list[Trial]) -> list[dict[str, Any]]:
             steps = [float(ta.counted_steps - tb.counted_steps) for ta, tb in pairs]
             final = [ta.final_R - tb.final_R for ta, tb in pairs]
             rows.append({"method_a": a, "method_b": b, "tasks": len(pairs),
-                         "steps_diff_mean": _mean(steps), "steps_diff_ci95": _ci95(steps),
-                         "final_R_diff_mean": _mean(final), "final_R_diff_ci95": _ci95(final),
+                         "steps_diff_mean": mean_or_none(steps), "steps_diff_ci95": ci95(steps),
+                         "final_R_diff_mean": mean_or_none(final), "final_R_diff_ci95": ci95(final),
                          "a_fewer_steps": sum(d < 0 for d in steps), "b_fewer_steps": sum(d > 0 for d in steps)})
     return rows
 

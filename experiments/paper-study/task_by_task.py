@@ -7,7 +7,10 @@ Each DIR holds METHOD/OPERATOR/trial_N/results.json (a sweep's BACKEND folder, o
 that run_study.sh keeps). Prints a markdown table of the tasks AFTER_DIR holds: method, task,
 each run's ending (kind, drags, R wrinkled -> final, the share in view and mesh R where
 recorded; "-" where BEFORE_DIR lacks the task),
-AFTER's wall time and commit, then how AFTER's trials ended, by kind.
+AFTER's wall time and commit, then how AFTER's trials ended, by kind, and per method over the
+tasks both hold: flat in each, and AFTER - BEFORE in steps and final R (mean +- the 95 %
+half-width, Student's t over the tasks; where both runs met the same wrinkled towel, as when
+only the protocol's view or the method changed, this is a paired comparison).
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
 from flatten.cli import UsageError, fail  # noqa: E402
-from flatten.report import stop_kind  # noqa: E402
+from flatten.report import ci95, mean_or_none, stop_kind  # noqa: E402
 
 
 def ending(result: dict) -> str:
@@ -53,6 +56,30 @@ def table(before: Path, after: Path, labels: tuple[str, str]) -> list[str]:
                    f"{ending(new)} | {new['wall_time_s']:.0f} s | {commit} |")
     endings = ", ".join(f"{kind} {n}" for kind, n in sorted(kinds.items()))
     out += ["", f"Endings of the {sum(kinds.values())} trials: {endings}"]
+    return out + differences(before, after, found, labels)
+
+
+def differences(before: Path, after: Path, found: list[Path], labels: tuple[str, str]) -> list[str]:
+    """Per method, over the tasks both runs hold: flat in each, after - before in steps and final R."""
+    pairs: dict[str, list[tuple[dict, dict]]] = {}
+    for path in found:
+        old_path = before / path.relative_to(after)
+        if old_path.is_file():
+            new = json.loads(path.read_text())
+            pairs.setdefault(new["method"], []).append((json.loads(old_path.read_text()), new))
+    if not pairs:
+        return []
+    out = ["", f"| method | tasks | flat ({labels[0]}) | flat ({labels[1]}) | steps {labels[1]} - {labels[0]} | "
+           f"final R {labels[1]} - {labels[0]} |", "|---|---:|---:|---:|---:|---:|"]
+    for method, both in sorted(pairs.items()):
+        steps = [float(b["steps"] - a["steps"]) for a, b in both]
+        final = [b["relative_coverage"][-1] - a["relative_coverage"][-1] for a, b in both]
+        cells = []
+        for xs, digits in ((steps, 2), (final, 3)):
+            mean, half = mean_or_none(xs), ci95(xs)
+            cells.append(f"{mean:+.{digits}f} ± {half:.{digits}f}" if mean is not None and half is not None else "–")
+        out.append(f"| {method} | {len(both)} | {sum(bool(a['success']) for a, _ in both)} | "
+                   f"{sum(bool(b['success']) for _, b in both)} | {cells[0]} | {cells[1]} |")
     return out
 
 

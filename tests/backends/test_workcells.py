@@ -355,6 +355,27 @@ def test_the_view_backfill_from_a_recording_gives_what_the_trial_recorded(record
 
 
 @pytest.mark.xdist_group("recorded-sapien-trial")
+def test_where_the_flat_area_went_multiplies_back_to_the_mesh_r(recorded_sapien_trial, tmp_path):
+    """experiments/paper-study/final_state.py splits the last capture's mesh R into in-plane
+    shrink x tilt out of the table's plane x overlap of layers: the product is the mesh R the
+    trial recorded live, and each factor is a share (at most 1, but for the raster's 0.06 %)."""
+    sys.path.insert(0, str(REPO / "experiments/paper-study"))
+    try:
+        from final_state import trial_split
+    finally:
+        sys.path.pop(0)
+    data, f = trial_split(recorded_sapien_trial / "results.json")
+    print(", ".join(f"{k} {v:.4f}" for k, v in f.items()))
+    assert f["mesh_R"] == pytest.approx(data["cloth_relative_coverage"][-1], abs=1e-6)
+    assert f["in_plane"] * f["tilt"] * f["overlap"] == pytest.approx(f["mesh_R"], rel=1e-9)
+    assert all(0.0 < f[k] <= 1.002 for k in ("in_plane", "tilt", "overlap"))
+    assert 0.0 <= f["lifted"] <= 1.0
+    done = subprocess.run([sys.executable, str(REPO / "experiments/paper-study/final_state.py"), str(tmp_path)],
+                          capture_output=True, text=True, cwd=REPO)
+    assert done.returncode == 2 and done.stderr.startswith("error: no trial.mcap") and done.stderr.count("\n") == 1
+
+
+@pytest.mark.xdist_group("recorded-sapien-trial")
 def test_an_export_of_a_simulated_trial_carries_the_whole_cloths_change_of_r(recorded_sapien_trial, tmp_path):
     """flatten.export takes the whole cloth's R at each capture from the results.json beside
     the trial's log: each frame's next.cloth_reward is the change of it its drag made, beside
