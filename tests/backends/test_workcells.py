@@ -359,12 +359,18 @@ def test_where_the_flat_area_went_multiplies_back_to_the_mesh_r(recorded_sapien_
     """experiments/paper-study/final_state.py splits the last capture's mesh R into in-plane
     shrink x tilt out of the table's plane x overlap of layers: the product is the mesh R the
     trial recorded live, and each factor is a share (at most 1, but for the raster's 0.06 %)."""
-    sys.path.insert(0, str(REPO / "experiments/paper-study"))
+    import importlib.util
+
+    here = REPO / "experiments/paper-study"
+    sys.path.insert(0, str(here))  # (it reads the recording with backfill_view.py beside it)
     try:
-        from final_state import trial_split
+        spec = importlib.util.spec_from_file_location("final_state", here / "final_state.py")
+        assert spec is not None and spec.loader is not None
+        final_state = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(final_state)
     finally:
         sys.path.pop(0)
-    data, f = trial_split(recorded_sapien_trial / "results.json")
+    data, f = final_state.trial_split(recorded_sapien_trial / "results.json")
     print(", ".join(f"{k} {v:.4f}" for k, v in f.items()))
     assert f["mesh_R"] == pytest.approx(data["cloth_relative_coverage"][-1], abs=1e-6)
     assert f["in_plane"] * f["tilt"] * f["overlap"] == pytest.approx(f["mesh_R"], rel=1e-9)
