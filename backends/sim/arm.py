@@ -80,6 +80,13 @@ class ArmConfig:
     observe_xy: tuple[float, float] = (0.5, 0.0)
     observe_height: float = 0.6
     observe_image_up: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    # where protocol.view follow may move the observe pose (base frame, m; a point outside is
+    # taken to the nearest inside): the 0.69 m view must not take in the robot's base, whose
+    # link0 reaches ~0.11 m in front of the origin (x >= 0.46 keeps the view's near edge 1 cm
+    # clear of it). Seen, the base is not the table's colour, so the segmentation counts it as
+    # cloth: with the view at x = 0.39 a towel of mesh R 0.986 read R 1.086, "flat".
+    observe_region_x: tuple[float, float] = (0.46, 0.9)
+    observe_region_y: tuple[float, float] = (-0.6, 0.6)
     # point-to-point motions
     move_speed: float = 0.25  # m/s, mean speed along the path
     turn_speed: float = 1.0  # rad/s, mean angular speed
@@ -100,6 +107,14 @@ class ArmConfig:
     free_space: str = "kinematic"
 
     def __post_init__(self) -> None:
+        for name in ("observe_region_x", "observe_region_y"):
+            lo, hi = getattr(self, name)
+            if not lo <= hi:
+                raise ValueError(f"backend.arm.{name} must be [low, high] with low <= high, got [{lo}, {hi}]")
+        if not (self.observe_region_x[0] <= self.observe_xy[0] <= self.observe_region_x[1]
+                and self.observe_region_y[0] <= self.observe_xy[1] <= self.observe_region_y[1]):
+            raise ValueError(f"backend.arm.observe_xy {list(self.observe_xy)} must lie in observe_region_x "
+                             f"{list(self.observe_region_x)} and observe_region_y {list(self.observe_region_y)}")
         if self.free_space not in ("kinematic", "simulated"):
             raise ValueError(f"backend.arm.free_space must be kinematic or simulated, got {self.free_space!r}")
 
@@ -353,10 +368,17 @@ class ImpedanceArm(hal.Arm):
         return look_down_pose(p, c.observe_image_up)
 
     def observe_over(self, xy: tuple[float, float] | None) -> str | None:
-        """hal.Arm.observe_over: the observe pose over `xy` if inverse kinematics reaches it
-        (the table's extent does not bound it: the camera may look past the table's edge)."""
+        """hal.Arm.observe_over: the observe pose over `xy`, taken into the config's
+        observe_region (where the view does not take in the robot), if inverse kinematics
+        reaches it."""
         c = self.config
-        new = (float(c.observe_xy[0]), float(c.observe_xy[1])) if xy is None else (float(xy[0]), float(xy[1]))
+        if xy is None:
+            new = (float(c.observe_xy[0]), float(c.observe_xy[1]))
+        else:
+            new = (float(np.clip(xy[0], *c.observe_region_x)), float(np.clip(xy[1], *c.observe_region_y)))
+            if new == self._observe_xy and new != (float(xy[0]), float(xy[1])):
+                return (f"the observe pose is already at the edge of backend.arm.observe_region, over "
+                        f"({new[0]:.3f}, {new[1]:.3f}) m")
         if new == self._observe_xy:
             return None
         kept = self._observe_xy, self._q_observe

@@ -522,17 +522,29 @@ def test_home_comes_back_to_the_observe_pose_from_a_contorted_arm(cell):
 def test_the_observe_pose_moves_over_a_point_in_reach_and_refuses_one_out_of_it(cell):
     """protocol.view follow moves the observe pose at its height: the camera then looks down
     over the new point (within home()'s 3 mm); a point the arm cannot reach is refused in one
-    line and the pose stays where it was; None goes back to the configured one."""
+    line and the pose stays where it was; None goes back to the configured one. A point near
+    the robot is taken to the edge of backend.arm.observe_region, where the view still holds
+    nothing but the table and the towel: the flat towel's coverage there is the one the
+    configured view measures (the robot's base in view read as cloth: +10 %)."""
     from flatten.env import view_centre
 
     cell.make_flat()
     arm = cell.arm
+    full = coverage(segment_cloth(cell.observe().rgb))
     try:
         assert arm.observe_over((0.5, -0.2)) is None
         np.testing.assert_allclose(view_centre(cell.observe(), cell.table_z)[:2], (0.5, -0.2), atol=3e-3)
-        refusal = arm.observe_over((1.6, 0.0))
+        refusal = arm.observe_over((0.9, 0.6))
         assert refusal and refusal.endswith("is out of the arm's reach") and "\n" not in refusal
         np.testing.assert_allclose(view_centre(cell.observe(), cell.table_z)[:2], (0.5, -0.2), atol=3e-3)
+        assert arm.observe_over((0.2, 0.0)) is None
+        frame = cell.observe()
+        np.testing.assert_allclose(view_centre(frame, cell.table_z)[:2], (arm.config.observe_region_x[0], 0.0), atol=3e-3)
+        assert "edge of backend.arm.observe_region" in arm.observe_over((0.1, 0.0))  # (it stays there)
+        near_robot = coverage(segment_cloth(frame.rgb))
+        print(f"{cell.name}: the flat towel's coverage from the view nearest the robot over the configured "
+              f"view's: {near_robot / full:.4f}")
+        assert near_robot / full == pytest.approx(1.0, abs=0.005)
     finally:
         assert arm.observe_over(None) is None
     np.testing.assert_allclose(view_centre(cell.observe(), cell.table_z)[:2], arm.config.observe_xy, atol=3e-3)
