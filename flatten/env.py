@@ -18,8 +18,8 @@ Observation: the camera's image ("rgb", H x W x 3 uint8) and the cloth's segment
 down), or a `flatten.policies.Action`. With `protocol.view: follow` each capture may come
 from an observe pose moved over the cloth (`Arm.observe_over`), so an image's pixels map onto
 the table through that frame's own `base_T_cam` (in `info`), never a fixed one. Reward: the
-change in R the drag made. `info` holds the frame's depth, intrinsics and camera pose (what maps a pixel onto the table), the mask as
-booleans, R, the coverages, the whole cloth's R where the workcell knows it ("cloth_R": a
+change in R the drag made. `info` holds the frame's depth, intrinsics and camera pose (what
+maps a pixel onto the table), the mask as booleans, R, the coverages, the whole cloth's R where the workcell knows it ("cloth_R": a
 simulator's mesh, in view or not; None on a real cell) and the share of it in the camera's
 view ("cloth_in_view": R / cloth_in_view is what an unbounded view would have measured), the
 steps done, the operation points the arm refused this step, and, once the
