@@ -16,14 +16,15 @@ Observation: the camera's image ("rgb", H x W x 3 uint8) and the cloth's segment
 ("mask", H x W uint8, 1 on the cloth). Action: (u, v, angle), press at pixel (u, v) and drag
 `protocol.drag_distance_m` along the image direction (cos angle, sin angle) (u right, v
 down), or a `flatten.policies.Action`. With `protocol.view: follow` each capture may come
-from an observe pose moved over the cloth (`Arm.observe_over`), so an image's pixels map onto
-the table through that frame's own `base_T_cam` (in `info`), never a fixed one. Reward: the
-change in R the drag made. `info` holds the frame's depth, intrinsics and camera pose (what
-maps a pixel onto the table), the mask as booleans, R, the coverages, the whole cloth's R where the workcell knows it ("cloth_R": a
-simulator's mesh, in view or not; None on a real cell) and the share of it in the camera's
-view ("cloth_in_view": R / cloth_in_view is what an unbounded view would have measured), the
-steps done, the operation points the arm refused this step, and, once the
-episode is over, `stop_reason` and `success` as `flatten.run` records them.
+from an observe pose moved over the cloth (`Arm.observe_over`), so an image's pixels map
+onto the table through that frame's own `base_T_cam` (in `info`), never a fixed one. Reward:
+the change in R the drag made. `info` holds the frame's depth, intrinsics and camera pose
+(what maps a pixel onto the table), the mask as booleans, R, the coverages, the whole
+cloth's R where the workcell knows it ("cloth_R": a simulator's mesh, in view or not; None
+on a real cell) and the share of it in the camera's view ("cloth_in_view": R / cloth_in_view
+is what an unbounded view would have measured), the steps done, the operation points the arm
+refused this step, and, once the episode is over, `stop_reason` and `success` as
+`flatten.run` records them.
 
 A drag the arm refuses (out of reach, off the table) moves nothing: the step returns the
 same observation with reward 0 and the refusal in `info["refusal"]`, so the caller can choose
