@@ -5,7 +5,10 @@
 written by `python -m flatten.export`: a LeRobot v3.0 directory or a robomimic HDF5 file,
 whose episode `episode` is replayed. Step k of the trial gets the k-th recorded action; once
 they are all used the trial ends with stop_reason "replay_end: ...". The source is read
-when the policy is built, so a bad one is refused before anything runs.
+when the policy is built, so a bad one is refused before anything runs. The actions are
+pixels: replay a trial under the protocol it ran with (its results.json's `config`; a trial
+from before `protocol.view` existed needs `protocol.view=fixed`), or the same pixels land on
+the table through another camera pose.
 """
 
 from __future__ import annotations
