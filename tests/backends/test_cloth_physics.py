@@ -186,6 +186,14 @@ def test_the_towels_parameters_are_the_defaults():
     assert cotton.mass_kg == pytest.approx(0.15 * 0.35 ** 2) and cotton.bend_compliance > ClothParams().bend_compliance
 
 
+def test_the_elastica_reads_back_peirces_bending_length():
+    """Peirce defines the bending length c by the cantilever whose chord droops 41.5 deg at a
+    free length of 2c; his formula reads c back off any (length, angle) within 2 % up to 2c."""
+    assert cantilever_chord_angle(0.06, 0.03) == pytest.approx(41.5, abs=0.2)
+    for length in (0.03, 0.045, 0.06):
+        assert peirce_bending_length(length, cantilever_chord_angle(length, 0.03)) == pytest.approx(0.03, rel=0.02)
+
+
 def hang_flap(cloth: WarpCloth, flap_m: float, seconds: float = 4.0) -> tuple[float, float]:
     """Peirce's cantilever on the cloth: all of it but the last `flap_m` along x held still,
     lifted clear of the table; the flap hangs. (free length from the clamp, chord angle deg)."""
