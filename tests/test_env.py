@@ -197,7 +197,7 @@ def test_the_view_follows_a_towel_that_a_drag_slid_whole():
     view, which ends 0.345 m out: that camera would see ~80 % of it. With protocol.view follow
     the observe pose moves with the towel, so the whole towel stays in view at every capture
     and R stays flat, and the view's centre has moved with the towel."""
-    from flatten.env import make_env, view_centre
+    from flatten.env import make_env
     from flatten.geometry import invert
     from flatten.metrics import share_in_view
 
@@ -206,12 +206,11 @@ def test_the_view_follows_a_towel_that_a_drag_slid_whole():
         assert env.protocol.view == "follow"
         obs, info = env.reset(seed=0)
         fixed_pose = info["base_T_cam"].copy()
-        start = view_centre(env._frame, env.workcell.table_z)
         for _ in range(3):
             obs, _, _, _, info = env.step(on_cloth(info))
         truth = env.workcell.ground_truth()
         fixed_share = share_in_view(truth["vertices"], truth["faces"], info["intrinsics"], invert(fixed_pose))
-        moved = np.asarray(env.view_centres[-1]) - start[:2]
+        moved = np.asarray(env.view_centres[-1]) - env.view_centres[0]
         print(f"sapien, 3 drags of 8 cm along -y: R {[round(r, 3) for r in env.relative_coverages]}, share in "
               f"view {[round(s, 3) for s in env.cloth_in_view]}, the view moved {np.round(moved, 3).tolist()} m, "
               f"the fixed view would see {fixed_share:.3f}")
