@@ -15,8 +15,8 @@ from typing import Any
 
 import backends
 from backends.spec import BackendSpec
-from flatten.cli import UsageError
 from flatten.cloth import ClothSpec
+from flatten.errors import UsageError
 from flatten.hal import Workcell
 from flatten.operators import CrumpleStyle
 

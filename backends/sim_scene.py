@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from flatten import robot_model
+from backends.panda import robot_model
 
 
 @dataclass

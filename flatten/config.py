@@ -13,8 +13,9 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from flatten.cli import UsageError, dataclass_from
+from flatten.checked_dataclass import dataclass_from
 from flatten.cloth import ClothSpec
+from flatten.errors import UsageError
 from flatten.operators import CrumpleStyle
 from flatten.perception.gabor import GaborParams
 from flatten.perception.segmentation import SegmentParams

@@ -42,7 +42,8 @@ from typing import Any
 
 import numpy as np
 
-from flatten.cli import UsageError, fail, parse_overrides
+from flatten.cli.args import parse_overrides
+from flatten.errors import UsageError, fail
 from flatten.record import McapLog, decode_jpeg, read_mcap
 
 USAGE = ("usage: python -m flatten.export DIR... out=PATH [format=lerobot|hdf5] [fps=10] "

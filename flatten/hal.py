@@ -14,6 +14,8 @@ from typing import Any, ClassVar, Literal, Self
 import cv2
 import numpy as np
 
+from flatten.timing import StageTimer
+
 DistortionModel = Literal["none", "brown_conrady", "kannala_brandt4"]
 
 
@@ -176,11 +178,45 @@ class Arm(ABC):
         return None
 
 
+class OperatorSteps(ABC):
+    """The protocol's steps that are the operator's, not the robot's: a script on a simulated
+    cell, prompts to the person at the real one."""
+
+    @abstractmethod
+    def make_flat(self) -> None:
+        """Procedure step 1: lay the cloth flat."""
+
+    @abstractmethod
+    def make_wrinkles(self, rng: np.random.Generator) -> None:
+        """Procedure step 3: the operator wrinkles the cloth (its style is the workcell's
+        operator configuration; every random choice comes from `rng`)."""
+
+
+class SimulatorTruth(ABC):
+    """What only a simulator knows, for the privileged methods (the oracle), the recordings
+    and the checks; never what a method that decides from images reads."""
+
+    @abstractmethod
+    def ground_truth(self) -> dict[str, Any]:
+        """Privileged state: e.g. the cloth mesh ("vertices", "faces")."""
+
+    @abstractmethod
+    def cloth_coverage(self) -> float:
+        """The whole cloth's relative coverage (the mesh's area seen from above over its flat
+        area), whatever the camera sees of it: it tells a cloth that slid out of view from one
+        that wrinkled."""
+
+    @abstractmethod
+    def true_tool_T_cam(self) -> np.ndarray:
+        """The camera's true mounting (what a hand-eye calibration is checked against)."""
+
+
 @dataclass
 class Workcell(ABC):
-    """A camera, an arm, how the camera sits on the arm (`tool_T_cam`), and the operator's
-    steps of the protocol. `table_z` is the table top's height in the base frame (the
-    fallback plane for pixels without depth)."""
+    """The hardware: a camera, an arm, how the camera sits on the arm (`tool_T_cam`) and the
+    table (`table_z`, the table top's height in the base frame: the fallback plane for
+    pixels without depth). Beside it, `operator_steps` (the operator's part of the protocol)
+    and, on a simulated cell only, `truth`."""
 
     camera: Camera
     arm: Arm
@@ -191,14 +227,15 @@ class Workcell(ABC):
     #: trial; a real cell names what happened ("hardware", "safety", "interrupted").
     trouble_kind: ClassVar[str] = "sim_unstable"
 
+    @property
     @abstractmethod
-    def make_flat(self) -> None:
-        """Procedure step 1: lay the cloth flat."""
+    def operator_steps(self) -> OperatorSteps:
+        """Steps 1 and 3 of the protocol on this cell."""
 
-    @abstractmethod
-    def make_wrinkles(self, rng: np.random.Generator) -> None:
-        """Procedure step 3: the operator wrinkles the cloth (its style is the workcell's
-        operator configuration; every random choice comes from `rng`)."""
+    @property
+    def truth(self) -> SimulatorTruth | None:
+        """The simulator's ground truth; None on a real cell."""
+        return None
 
     def observe(self) -> Frame:
         """Go to the observe pose and capture. The frame's base_T_cam is the paper's chain,
@@ -214,24 +251,14 @@ class Workcell(ABC):
         places the printed board)."""
         raise NotImplementedError(f"{self.name} has no calibration scene")
 
-    def true_tool_T_cam(self) -> np.ndarray | None:
-        """The camera's true mounting where the workcell knows it (simulation only)."""
-        return None
-
     def health(self) -> str | None:
         """None while the workcell is fine, else a one-line reason to stop the trial
         (a simulated cloth that blew up, a lost connection)."""
         return None
 
-    def ground_truth(self) -> dict[str, Any] | None:
-        """Privileged state (simulation only): e.g. the cloth mesh. None on real cells."""
-        return None
-
-    def cloth_coverage(self) -> float | None:
-        """The whole cloth's relative coverage, where the workcell knows it (simulation: the
-        mesh's area seen from above over its flat area), whatever the camera sees of it; None
-        on a real cell. It tells a cloth that slid out of view from one that wrinkled."""
-        return None
+    def set_timer(self, timer: StageTimer) -> None:  # noqa: B027 (optional: a cell with no stages to time keeps it)
+        """Hand `timer` (flatten/timing.py) to the parts that do the work (camera, arm,
+        cloth), so that a bench can tell where a trial's time goes."""
 
     def close(self) -> None:  # noqa: B027 (optional: a workcell with nothing to release keeps it)
         """Release the simulator or the hardware."""

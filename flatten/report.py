@@ -53,7 +53,8 @@ from typing import Any
 
 import numpy as np
 
-from flatten.cli import UsageError, fail, parse_overrides
+from flatten.cli.args import parse_overrides
+from flatten.errors import UsageError, fail
 from flatten.metrics import FLAT_THRESHOLD, classify_difficulty
 
 USAGE = "usage: python -m flatten.report DIR... [out=DIR]"

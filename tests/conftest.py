@@ -15,7 +15,7 @@ def rng() -> np.random.Generator:
 
 
 def synthetic_run(out: Path, monkeypatch, *overrides: str) -> dict:
-    """`flatten.run.run_job` of a quick random trial on the synthetic workcell (milliseconds:
+    """`flatten.cli.run.run_job` of a quick random trial on the synthetic workcell (milliseconds:
     no simulator starts), with `overrides`."""
     from hydra import compose, initialize_config_dir
 
@@ -23,11 +23,11 @@ def synthetic_run(out: Path, monkeypatch, *overrides: str) -> dict:
     from flatten.config import CONF_DIR
     from flatten.record.testing import SyntheticWorkcell
 
-    monkeypatch.setattr(flatten.run, "make_workcell", lambda *args: SyntheticWorkcell(gain=0.6))
+    monkeypatch.setattr(flatten.cli.run, "make_workcell", lambda *args: SyntheticWorkcell(gain=0.6))
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose("config", overrides=["method=random", "protocol=quick", "record.rerun=false", "record.mcap=false",
                                            "perception=default", *overrides])
-    return flatten.run.run_job(cfg, out)
+    return flatten.cli.run.run_job(cfg, out)
 
 
 # The longest tests, longest first (their durations in make test on 2 cores at 8185053; the

@@ -12,7 +12,6 @@ import pytest
 import yaml
 from conftest import REPO
 
-from flatten.calibrate import BOARD_FILE
 from flatten.calibration import (
     BoardView,
     CalibrationError,
@@ -24,6 +23,7 @@ from flatten.calibration import (
     look_at,
     plan_views,
 )
+from flatten.cli.calibrate import BOARD_FILE
 from flatten.geometry import invert, pose, rot_x, rot_z
 
 TRUE_TOOL_T_CAM = pose(rot_z(0.05) @ rot_x(-0.03), [0.002, -0.07, -0.09])
@@ -128,9 +128,9 @@ def test_calibration_on_sapien_end_to_end_then_a_trial_uses_the_file(tmp_path):
 
 def test_calibration_on_pybullet_end_to_end_and_the_file_drives_the_chain(tmp_path):
     pytest.importorskip("pybullet")
+    from backends.panda import robot_model
     from backends.pybullet.config import PyBulletConfig
     from backends.pybullet.workcell import PyBulletWorkcell
-    from flatten import robot_model
     from flatten.operators import CrumpleStyle
 
     calibrate_and_check("pybullet", tmp_path)

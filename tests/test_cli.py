@@ -67,11 +67,11 @@ def test_bench_perception_prints_figures():
 def test_a_bench_stays_on_the_core_it_was_given_or_started_on():
     """A bench is pinned to the one CPU `taskset -c N` gave, and otherwise to the one it runs on
     (two benches side by side, as make test's workers start them, are not both put on CPU 0)."""
-    from flatten.bench import core_to_pin
+    from flatten.cli.bench import core_to_pin
 
     assert core_to_pin({0, 1}, 1) == 1 and core_to_pin({0, 1}, 0) == 0
     assert core_to_pin({1}, 0) == 1 and core_to_pin({2, 3}, None) == 2
-    code = ("import os; from flatten.bench import current_cpu, pin_to_one_core; before = current_cpu(); "
+    code = ("import os; from flatten.cli.bench import current_cpu, pin_to_one_core; before = current_cpu(); "
             "pin_to_one_core(); print(before, *sorted(os.sched_getaffinity(0)))")
     for cpu in sorted(os.sched_getaffinity(0)):
         done = subprocess.run(["taskset", "-c", str(cpu), sys.executable, "-c", code], cwd=REPO, capture_output=True,

@@ -6,9 +6,9 @@ import pytest
 import yaml
 from hydra import compose, initialize_config_dir
 
-from flatten.cli import UsageError
+from flatten.cli.run import first_job, hydra_overrides, prevalidate
 from flatten.config import CONF_DIR, TrialSpec
-from flatten.run import first_job, hydra_overrides, prevalidate
+from flatten.errors import UsageError
 
 
 def spec_for(*overrides: str) -> TrialSpec:

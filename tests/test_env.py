@@ -131,7 +131,7 @@ def test_registered_with_gymnasium():
 
 
 def test_a_bad_override_for_gymnasium_make_is_one_line():
-    from flatten.cli import UsageError
+    from flatten.errors import UsageError
 
     with pytest.raises(UsageError, match="protocol.max_stepz"):
         gymnasium.make(ENV_ID, backend="sapien", overrides=["protocol.max_stepz=2"])
@@ -179,7 +179,7 @@ def test_only_a_method_that_declares_it_gets_the_ground_truth():
 
 
 def test_the_oracle_without_a_mesh_is_one_line():
-    from flatten.cli import UsageError
+    from flatten.errors import UsageError
     from flatten.policies import make_policy
 
     with pytest.raises(UsageError, match="cloth mesh") as err:

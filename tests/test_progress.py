@@ -8,7 +8,7 @@ import re
 import pytest
 from conftest import synthetic_run
 
-import flatten.run
+import flatten.cli.run
 
 STEP = re.compile(r"\[random moderate t0\] step (\d+)/(\d+): R (\d\.\d{3}) \(([+-]\d\.\d{3})\), "
                   r"pressed at \(-?\d\.\d{3}, -?\d\.\d{3}\) m towards (\d+) deg \(\d+\.\d s\)")
@@ -35,4 +35,4 @@ def test_verbose_false_prints_nothing_but_the_record_is_the_same(tmp_path, monke
     loud = synthetic_run(tmp_path / "loud", monkeypatch)
     assert quiet["relative_coverage"] == loud["relative_coverage"] and quiet["actions"] == loud["actions"]
     stored = json.loads((tmp_path / "quiet" / "results.json").read_text())
-    assert flatten.run.comparable_config(stored["config"]) == flatten.run.comparable_config(loud["config"])
+    assert flatten.cli.run.comparable_config(stored["config"]) == flatten.cli.run.comparable_config(loud["config"])

@@ -13,7 +13,7 @@ import numpy as np
 from conftest import REPO
 from hydra import compose, initialize_config_dir
 
-import flatten.run
+import flatten.cli.run
 from flatten.config import CONF_DIR
 from flatten.provenance import PACKAGES, git_state, provenance
 from flatten.record import read_mcap
@@ -70,11 +70,11 @@ def test_no_git_and_a_missing_package_are_none(monkeypatch):
 
 def test_every_results_json_and_trial_mcap_carry_it(tmp_path, monkeypatch):
     # run_job on the synthetic workcell (milliseconds), so no simulator starts
-    monkeypatch.setattr(flatten.run, "make_workcell", lambda *args: SyntheticWorkcell(gain=0.6))
+    monkeypatch.setattr(flatten.cli.run, "make_workcell", lambda *args: SyntheticWorkcell(gain=0.6))
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose("config", overrides=["method=random", "protocol=quick", "record.rerun=false",
                                            "perception=default"])
-    record = flatten.run.run_job(cfg, tmp_path)
+    record = flatten.cli.run.run_job(cfg, tmp_path)
     stored = json.loads((tmp_path / "results.json").read_text())
     assert stored["provenance"] == record["provenance"]
     assert set(stored["provenance"]) == {"commit", "dirty", "versions"} and len(stored["provenance"]["commit"]) == 40

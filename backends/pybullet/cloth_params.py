@@ -8,8 +8,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from backends.sim.validation import check_numbers
 from flatten.cloth import ClothSpec, bending_spring_stiffness
-from flatten.validation import check_numbers
 
 __all__ = ["BulletClothParams", "PHYSICAL_FIELDS", "bullet_friction"]
 

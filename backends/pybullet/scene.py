@@ -21,7 +21,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from flatten import robot_model
+from backends.panda import robot_model
 from flatten.hal import Camera, Frame, Intrinsics
 
 from ._quiet import connect, p

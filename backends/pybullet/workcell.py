@@ -16,13 +16,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from backends.panda import robot_model
 from backends.sim.arm import (
     ArmConfig,
     PressDragConfig,
     SimulatedWorkcell,
     tuples,
 )
-from flatten import robot_model
 from flatten.operators import (
     CrumpleStyle,
     PalmGesture,

@@ -22,16 +22,17 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from flatten import hal, robot_model
+from backends.panda import robot_model
+from backends.panda.motion import min_jerk
+from flatten import hal
 from flatten.geometry import invert, ray_plane
-from flatten.motion import min_jerk
 
 from .config import RealConfig
 from .drivers import ArmDriver, ConnectionLost, ImpedanceSession, Interrupted, Reading, Reflex
 from .safety import Envelope, PressDragPlan, SafetyError
 
 if TYPE_CHECKING:
-    from backends.sim.control import ArmModel
+    from backends.panda.kinematics import ArmModel
 
 
 @dataclass
@@ -103,9 +104,9 @@ class RealArm(hal.Arm):
         return self.driver.read().q
 
     def kinematics(self) -> ArmModel:
-        """The Panda/FR3 model of flatten.robot_model (backends.sim.control.ArmModel), built
+        """The Panda/FR3 model of backends.panda.robot_model (backends.sim.control.ArmModel), built
         when first asked for."""
-        from backends.sim.control import ArmModel
+        from backends.panda.kinematics import ArmModel
 
         if self._model is None:
             self._model = ArmModel(robot_model.panda_finger_urdf(), robot_model.TOOL_FRAME)
@@ -142,7 +143,7 @@ class RealArm(hal.Arm):
 
     def _check_observe_pose(self) -> None:
         """The observe configuration's tool point must lie in the workspace (FK on the
-        Panda/FR3 model of flatten.robot_model, the same kinematics)."""
+        Panda/FR3 model of backends.panda.robot_model, the same kinematics)."""
         if self._observe_checked:
             return
         self.envelope.check_pose(self.observe_tool_pose(), "home (backend.robot.observe_q)")
@@ -204,7 +205,7 @@ class RealArm(hal.Arm):
     def _observe_configuration(self, base_T_tool: np.ndarray) -> np.ndarray | None:
         """Joint angles that put the tool at `base_T_tool` near the current observe
         configuration (the null space pulled towards the taught one), or None."""
-        from backends.sim.control import IKError
+        from backends.panda.kinematics import IKError
 
         try:
             return self.kinematics().solve_ik(base_T_tool @ invert(self.flange_T_tool), self._observe_q_now,

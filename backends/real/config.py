@@ -14,7 +14,8 @@ from typing import Any
 
 import numpy as np
 
-from flatten.cli import UsageError, dataclass_from
+from flatten.checked_dataclass import dataclass_from
+from flatten.errors import UsageError
 
 # The observe pose of the simulated cells (camera 0.45 m above (0.5, 0), looking straight
 # down, image up along +x): the Panda/FR3 kinematics are the same, so it is a sane start;

@@ -25,7 +25,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from flatten import hal, robot_model
+from backends.panda import robot_model
+from flatten import hal
 from flatten.calibration import Chessboard
 from flatten.geometry import pixel_to_base, pose
 from flatten.hal import BackendError, Intrinsics

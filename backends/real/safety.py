@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from backends.panda.robot_model import BALL_RADIUS
 from flatten.hal import BackendError
-from flatten.robot_model import BALL_RADIUS
 
 from .config import PressConfig, SafetyConfig
 

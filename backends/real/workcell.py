@@ -12,8 +12,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from flatten import robot_model
-from flatten.cli import UsageError
+from backends.panda import robot_model
+from flatten.errors import UsageError
 from flatten.hal import BackendError, Frame, Workcell
 from flatten.operators import CrumpleStyle
 

@@ -11,8 +11,8 @@ from typing import Any
 from backends.sim.arm import ArmConfig, PressDragConfig, check_override_keys, simulated_config_from
 from backends.sim_scene import SimSceneConfig
 from backends.warp_cloth.params import PHYSICAL_FIELDS, ClothParams
-from flatten.cli import UsageError
 from flatten.cloth import ClothSpec
+from flatten.errors import UsageError
 from flatten.operators import CrumpleMotion
 
 

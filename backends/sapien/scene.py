@@ -34,7 +34,7 @@ import numpy as np  # noqa: E402
 import sapien  # noqa: E402
 import sapien.render  # noqa: E402
 
-from flatten import robot_model  # noqa: E402
+from backends.panda import robot_model  # noqa: E402
 from flatten.hal import Camera, Frame, Intrinsics  # noqa: E402
 
 from .brdf_lut import split_sum_brdf_lut  # noqa: E402

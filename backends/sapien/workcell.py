@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from backends.panda import robot_model
 from backends.sim.arm import (
     ArmConfig,
     PressDragConfig,
@@ -21,7 +22,6 @@ from backends.sim.arm import (
 )
 from backends.warp_cloth.cloth import WarpCloth
 from backends.warp_cloth.params import Finger
-from flatten import robot_model
 from flatten.hal import BackendError
 from flatten.operators import (
     CrumpleMotion,

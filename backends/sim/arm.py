@@ -33,21 +33,21 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from backends.panda import robot_model
+from backends.panda.kinematics import ArmModel, IKError, pose_error
+from backends.panda.motion import min_jerk
 from backends.sim.control import (
-    ArmModel,
     CartesianImpedanceController,
     ControllerState,
-    IKError,
     ImpedanceGains,
     joint_impedance_torque,
-    pose_error,
 )
-from flatten import hal, robot_model
-from flatten.cli import UsageError, dataclass_from
+from flatten import hal
+from flatten.checked_dataclass import dataclass_from
 from flatten.cloth import ClothSpec
+from flatten.errors import UsageError
 from flatten.geometry import rot_z
 from flatten.metrics import top_down_area
-from flatten.motion import min_jerk
 from flatten.operators import CrumpleMotion, CrumpleStyle, PalmGesture, plan_wrinkles
 
 StepHook = Callable[[float, np.ndarray, np.ndarray], None]

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from backends.sim.validation import check_numbers
 from flatten.cloth import (
     ClothSpec,
     bending_spring_stiffness,
@@ -16,7 +17,6 @@ from flatten.cloth import (
     hinge_bending_stiffness,
     hinge_friction_force,
 )
-from flatten.validation import check_numbers
 
 __all__ = ["ClothParams", "Finger", "HINGE_SUBSTEP_DT", "PHYSICAL_FIELDS"]
 

@@ -15,8 +15,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from flatten.cli.perceive import read_rgb
 from flatten.overlay import draw_overlay
-from flatten.perceive import read_rgb
 from flatten.perception import NoClothError
 from flatten.perception.segmentation import SegmentParams, segment_cloth
 from flatten.policies import Observation, make_policy

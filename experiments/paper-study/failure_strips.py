@@ -18,7 +18,7 @@ import cv2
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
-from flatten.cli import UsageError, fail
+from flatten.errors import UsageError, fail
 
 USAGE = "usage: failure_strips.py SWEEP_DIR OUT_DIR METHOD/OPERATOR/TRIAL..."
 TILE = 240  # flatten.run's StepStrip tiles, 6 to a row

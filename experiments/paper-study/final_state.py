@@ -31,7 +31,7 @@ sys.path.insert(0, str(HERE))
 
 from backfill_view import captures  # noqa: E402 (the recording's reader, beside this script)
 
-from flatten.cli import UsageError, fail  # noqa: E402
+from flatten.errors import UsageError, fail  # noqa: E402
 from flatten.metrics import top_down_area  # noqa: E402
 
 FACTORS = ("mesh_R", "in_plane", "tilt", "overlap", "lifted")

@@ -21,7 +21,7 @@ from scipy import stats
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
-from flatten.cli import UsageError, fail
+from flatten.errors import UsageError, fail
 
 
 def load(sweep: Path) -> dict[tuple[str, int], dict]:

@@ -23,7 +23,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
-from flatten.cli import UsageError, fail  # noqa: E402
+from flatten.errors import UsageError, fail  # noqa: E402
 from flatten.report import ci95, mean_or_none, stop_kind  # noqa: E402
 
 

@@ -27,7 +27,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
-from flatten.cli import UsageError, fail
+from flatten.errors import UsageError, fail
 from flatten.geometry import depth_at, direction_to_base, pixel_to_base
 from flatten.hal import Intrinsics
 from flatten.perception import NoClothError

@@ -21,7 +21,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
-from flatten.cli import UsageError, fail  # noqa: E402
+from flatten.errors import UsageError, fail  # noqa: E402
 from flatten.report import stop_kind  # noqa: E402
 
 FLAT = 0.99

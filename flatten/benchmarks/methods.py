@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from flatten.cli import UsageError
+from flatten.errors import UsageError
 
 
 def trial_figures(record: dict[str, Any]) -> dict[str, float]:

@@ -23,8 +23,8 @@ DIRECTIONS = 24
 
 def bench_reach(argv: list[str]) -> Iterator[dict[str, Any]]:
     from backends.registry import backend_spec, make_workcell, simulated_backends
-    from flatten.cli import UsageError
     from flatten.config import compose_trial
+    from flatten.errors import UsageError
 
     _, spec = compose_trial(list(argv))
     if not backend_spec(spec.backend).simulated:

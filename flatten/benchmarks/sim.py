@@ -7,14 +7,14 @@ import tempfile
 import time
 from pathlib import Path
 
-from flatten.cli import UsageError
+from flatten.errors import UsageError
 
 
 def bench_sim(argv: list[str]):
     """Backend figures, then one protocol=quick trial timed end to end."""
     from backends.registry import bench_backend
+    from flatten.cli.run import run_job
     from flatten.config import compose_trial
-    from flatten.run import run_job
 
     options = dict(arg.split("=", 1) for arg in argv if arg.split("=", 1)[0] in ("seconds", "trial"))
     hydra_args = [arg for arg in argv if arg.split("=", 1)[0] not in ("seconds", "trial")]

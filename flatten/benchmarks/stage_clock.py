@@ -89,7 +89,7 @@ class StageClock:
                 self.wrap(arm, name, "arm physics, free space")
             return
         table_z = arm.table_top_z
-        from flatten.robot_model import BALL_RADIUS
+        from backends.panda.robot_model import BALL_RADIUS
 
         def arm_stage() -> str:
             state = controller.state

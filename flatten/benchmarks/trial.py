@@ -18,9 +18,9 @@ from typing import Any
 
 def bench_trial(argv: list[str]) -> Iterator[dict[str, Any]]:
     from flatten.benchmarks.stage_clock import StageClock
+    from flatten.cli.run import check_run_keys, run_job
     from flatten.config import compose_trial
     from flatten.provenance import git_state
-    from flatten.run import check_run_keys, run_job
 
     cfg, spec = compose_trial(list(argv))
     check_run_keys(cfg)

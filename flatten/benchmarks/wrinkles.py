@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from flatten.benchmarks.methods import count_option, split_options
-from flatten.cli import UsageError
+from flatten.errors import UsageError
 from flatten.hal import Frame
 from flatten.policies import Action, Observation, PolicyBase, TrialStop
 

@@ -11,7 +11,7 @@ from flatten.policies.human import HumanPolicy
 from flatten.policies.learned import LearnedPolicy
 from flatten.policies.oracle import OraclePolicy
 from flatten.policies.proposed import ProposedPolicy
-from flatten.policies.random_point import RandomPolicy
+from flatten.policies.random import RandomPolicy
 from flatten.policies.replay import ReplayPolicy
 
 __all__ = ["Action", "Observation", "Policy", "PolicyBase", "Privileged", "TrialStop", "make_policy", "policy_class",

@@ -22,7 +22,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from flatten.cli import UsageError
+from flatten.errors import UsageError
 from flatten.perception import WrinkleDetector
 from flatten.perception.gabor import GaborParams
 from flatten.perception.segmentation import SegmentParams

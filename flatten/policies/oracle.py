@@ -17,7 +17,7 @@ from typing import ClassVar
 import numpy as np
 from scipy.spatial import cKDTree
 
-from flatten.cli import UsageError
+from flatten.errors import UsageError
 from flatten.geometry import depth_at, invert, pixel_to_base, transform
 from flatten.perception.segmentation import SegmentParams
 from flatten.policies.base import Action, Observation, PolicyBase, TrialStop

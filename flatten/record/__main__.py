@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from flatten.cli import fail
+from flatten.errors import fail
 from flatten.record.mcap_log import read_mcap
 
 

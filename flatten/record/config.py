@@ -5,7 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from flatten.cli import UsageError, dataclass_from
+from flatten.checked_dataclass import dataclass_from
+from flatten.errors import UsageError
 
 DEFAULT_RERUN_PORT = 9876
 

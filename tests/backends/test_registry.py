@@ -11,7 +11,7 @@ import pytest
 
 import backends
 from backends.registry import backend_specs, check_backend_config, make_workcell, simulated_backends
-from flatten.cli import UsageError
+from flatten.errors import UsageError
 from flatten.operators import CrumpleStyle
 
 REPO = Path(__file__).resolve().parents[2]
@@ -57,7 +57,7 @@ def test_a_new_backend_package_is_found_without_touching_the_registry(tmp_path, 
                            config="backends.synthetic_cell.parts:Config", workcell="backends.synthetic_cell.parts:make")
     '''))
     (package / "parts.py").write_text(textwrap.dedent('''
-        from flatten.cli import UsageError
+        from flatten.errors import UsageError
         from flatten.record.testing import SyntheticWorkcell
 
         class Config:

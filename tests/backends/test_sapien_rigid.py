@@ -14,8 +14,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from backends.sim.control import ArmModel, CartesianImpedanceController, IKError, ImpedanceGains
-from flatten import robot_model
+from backends.panda import robot_model
+from backends.panda.kinematics import ArmModel, IKError
+from backends.sim.control import CartesianImpedanceController, ImpedanceGains
 
 
 @pytest.fixture(scope="module")
@@ -98,7 +99,7 @@ def test_controller_torque_is_the_impedance_law(model, nullspace):
     A = v @ np.diag(np.sqrt(w)) @ v.T
     K1 = np.diag(np.sqrt(gains.stiffness))
     D = gains.damping_ratio * (A @ K1 + K1 @ A)
-    from backends.sim.control import pose_error
+    from backends.panda.kinematics import pose_error
 
     F = gains.stiffness * pose_error(model.fk(q), target) + D @ (twist - J @ qd) + Lam @ accel
     kn = gains.nullspace_stiffness

@@ -15,10 +15,11 @@ import pytest
 from conftest import REPO
 from hydra import compose, initialize_config_dir
 
+from backends.panda import robot_model
 from backends.registry import check_backend_config, make_workcell
-from flatten import robot_model
-from flatten.cli import UsageError
+from flatten.cli.run import run_job
 from flatten.config import CONF_DIR, TrialSpec
+from flatten.errors import UsageError
 from flatten.geometry import (
     depth_at,
     direction_to_base,
@@ -31,7 +32,6 @@ from flatten.operators import CrumpleStyle, PickLiftDrop
 from flatten.perception.segmentation import SegmentParams, fit_cloth_colour, segment_cloth
 from flatten.policies import make_policy
 from flatten.procedure import ProtocolParams, run_trial
-from flatten.run import run_job
 
 STYLE = CrumpleStyle(name="test", family="folds", picks=(1, 1))
 BACKENDS = ["sapien", "pybullet"]

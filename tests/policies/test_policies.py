@@ -76,7 +76,7 @@ def test_proposed_falls_back_when_no_neighbour_is_outward(rng):
     assert image.mask[int(action.pixel[1]), int(action.pixel[0])]
 
 
-def test_random_points_lie_on_the_cloth_and_point_away_from_the_com(rng):
+def test_randoms_lie_on_the_cloth_and_point_away_from_the_com(rng):
     image = render(example_scene(), rng)
     policy = make_policy("random")
     for _ in range(50):

@@ -146,7 +146,7 @@ def test_depth_is_recorded_when_asked(tmp_path):
 
 
 def test_record_config_errors_name_the_key():
-    from flatten.cli import UsageError
+    from flatten.errors import UsageError
 
     for values, message in (({"rerun": "yes"}, "record.rerun must be true or false"),
                             ({"jpeg_quality": 0}, "record.jpeg_quality"), ({"colour": 1}, "unknown key record.colour")):
@@ -231,7 +231,7 @@ def compose_config(*overrides: str):
 
 @pytest.fixture(scope="module")
 def sapien_trial(tmp_path_factory):
-    from flatten.run import run_job
+    from flatten.cli.run import run_job
 
     out = tmp_path_factory.mktemp("sapien")
     t0 = time.perf_counter()
