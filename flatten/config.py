@@ -1,7 +1,8 @@
 """From the command line's overrides to a checked, typed TrialSpec, in one pass: compose the
 config from conf/ (`compose_config`), then `TrialSpec.from_config`, the one place a user's
 config mistake is found, as a one-line UsageError naming the key (the backend's own keys by
-its config class, through the registry; the method's parameters by the method)."""
+its config class, found through flatten/backends.py; the method's parameters by the method,
+without building it)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
+from flatten.backends import backend_config, backend_spec, simulated_backends
 from flatten.checked_dataclass import dataclass_from
 from flatten.cloth import ClothSpec
 from flatten.errors import UsageError
@@ -69,7 +71,9 @@ def compose_trial(overrides: list[str]) -> tuple[DictConfig, TrialSpec]:
 @dataclass(frozen=True)
 class TrialSpec:
     backend: str
-    backend_config: dict[str, Any]
+    # the backend's typed config (its config class, e.g. backends/sapien/config.py SapienConfig):
+    # what its workcell is made of
+    backend_config: Any
     cloth: ClothSpec  # the cloth a simulated workcell lays on its table
     method: str
     method_params: dict[str, Any]
@@ -80,8 +84,6 @@ class TrialSpec:
     trial: int
     seed: int
     calibration: str = "ground_truth"
-    # the backend's typed config (backends/NAME/config.py), what the workcell is made of
-    backend_settings: Any = field(default=None, compare=False, repr=False)
     # the measured hand-eye mounting of calibration=file:PATH (None: the workcell's own)
     hand_eye: np.ndarray | None = field(default=None, compare=False, repr=False)
 
@@ -126,12 +128,9 @@ class TrialSpec:
                 raise UsageError(str(err)) from None
         backend = str(raw["backend"]["name"])
         backend_values = {k: v for k, v in raw["backend"].items() if k != "name"}
-        from backends.registry import backend_config, backend_spec
-
-        settings = backend_config(backend, backend_values, cloth)
         spec = cls(
             backend=backend,
-            backend_config=backend_values,
+            backend_config=backend_config(backend, backend_values, cloth),
             cloth=cloth,
             method=str(method["name"]),
             method_params=dict(method.get("params") or {}),
@@ -142,7 +141,6 @@ class TrialSpec:
             trial=trial,
             seed=seed,
             calibration=calibration,
-            backend_settings=settings,
             hand_eye=hand_eye,
         )
         spec.check_method(simulated=backend_spec(backend).simulated)
@@ -151,21 +149,19 @@ class TrialSpec:
     def check_method(self, simulated: bool) -> None:
         """The method's parameters (by the method's own checks; nothing starts) and whether
         it can run on this backend (a privileged method needs a simulator's ground truth)."""
-        from flatten.policies import make_policy, policy_class
+        from flatten.policies.registry import check_policy, policy_class
 
         cls = policy_class(self.method)
         if cls is not None and cls.needs_ground_truth and not simulated:
-            from backends.registry import simulated_backends
-
             raise UsageError(f"method={self.method} needs a simulator's ground truth; use backend="
                              + " or backend=".join(simulated_backends()))
         try:
-            make_policy(self.method, **self.policy_params())
+            check_policy(self.method, self.policy_params())
         except ValueError as err:
             raise UsageError(str(err)) from None
 
     def policy_params(self) -> dict[str, Any]:
-        from flatten.policies import policy_fields
+        from flatten.policies.registry import policy_fields
 
         params = dict(self.method_params) | {"segment": self.segment}
         takes = policy_fields(self.method)

@@ -24,8 +24,10 @@ the change in R the drag made. `info` holds the frame's depth, intrinsics and ca
 cloth's R where the workcell knows it ("cloth_R": a simulator's mesh, in view or not; None
 on a real cell) and the share of it in the camera's view ("cloth_in_view": R / cloth_in_view
 is what an unbounded view would have measured), the steps done, the operation points the arm
-refused this step, and, once the episode is over, `stop_reason` and `success` as
-`flatten.run` records them.
+refused this step, the `flatten.policies.Observation` a framework method decides on
+("observation"), and, once the episode is over, `stop_reason` and `success` as `flatten.run`
+records them. The episode's record (`env.record`, a `TrialResult`: every capture's coverage
+and R, the drags' `StepRecord`s) is the environment's, kept as it goes.
 
 A drag the arm refuses (out of reach, off the table) moves nothing: the step returns the
 same observation with reward 0 and the refusal in `info["refusal"]`, so the caller can choose
@@ -48,7 +50,8 @@ from flatten.metrics import coverage, is_flat, relative_coverage, share_in_view
 from flatten.perception import NoClothError
 from flatten.perception.segmentation import ClothColour, SegmentParams, fit_cloth_colour, segment_cloth
 from flatten.policies.base import Action, Observation, Privileged
-from flatten.trial import NoObserver, ProtocolParams, StepRecord, TrialObserver
+from flatten.timing import RECORDING, SEGMENTATION_AND_POLICY, NoTimer, StageTimer
+from flatten.trial import NoObserver, ProtocolParams, StepRecord, TrialObserver, TrialResult
 
 ENV_ID = "flatten/Flatten-v0"
 FOLLOW_MOVES = 2  # (protocol.view follow) observe-pose moves at most, per capture
@@ -64,13 +67,15 @@ class FlattenEnv(gymnasium.Env):
     """One workcell's trials, an episode each (see the module's docstring). The workcell
     stays the caller's unless `owns_workcell` (then `close()` closes it too). `privileged`
     adds `info["privileged"]`, the simulator's ground truth and the arm's reach check, for a
-    method that declares `needs_ground_truth` (the oracle)."""
+    method that declares `needs_ground_truth` (the oracle). `timer` (flatten/timing.py) is
+    told where the environment's own time goes (segmentation, the observers)."""
 
     metadata = {"render_modes": ["rgb_array"]}
 
     def __init__(self, workcell: Workcell, protocol: ProtocolParams | None = None,
                  segment: SegmentParams | None = None, observer: TrialObserver | None = None,
-                 owns_workcell: bool = False, render_mode: str | None = None, privileged: bool = False) -> None:
+                 owns_workcell: bool = False, render_mode: str | None = None, privileged: bool = False,
+                 timer: StageTimer | None = None) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.workcell = workcell
@@ -80,6 +85,7 @@ class FlattenEnv(gymnasium.Env):
         self.owns_workcell = owns_workcell
         self.privileged = privileged
         self.render_mode = render_mode
+        self.timer = timer or NoTimer()
         width, height = workcell.camera.image_size()
         self.observation_space = spaces.Dict({
             "rgb": spaces.Box(0, 255, (height, width, 3), np.uint8),
@@ -90,16 +96,8 @@ class FlattenEnv(gymnasium.Env):
         self._frame: Frame | None = None
         self._mask: np.ndarray | None = None
         self._cloth_colour: ClothColour | None = None  # learnt from the flat capture (step 2)
-        self.full_coverage = 0.0
-        self.coverages: list[float] = []  # after wrinkling, then after each drag
-        self.relative_coverages: list[float] = []
-        self.cloth_coverages: list[float] = []  # the whole cloth's R, where the workcell knows it
-        self.cloth_in_view: list[float] = []  # the share of it the camera sees, likewise
-        self.view_centres: list[list[float]] = []  # the table point under the image's centre, each capture
-        self.steps = 0
+        self.record = new_record()  # the episode's, as it goes (stop_reason "" while it runs)
         self.refused: list[tuple[float, float]] = []  # this step's refused operation points
-        self.stop_reason = ""  # "" while the episode runs
-        self.success = False
 
     # --- the protocol's steps -----------------------------------------------------------
     def _look(self, step: int, stage: str) -> float:
@@ -110,14 +108,16 @@ class FlattenEnv(gymnasium.Env):
                 if centre is None or self.workcell.arm.observe_over(centre) is not None:
                     break
                 frame, mask = self._capture()
-        self.observer.on_frame(step, stage, frame, mask)
+        with self.timer.stage(RECORDING):
+            self.observer.on_frame(step, stage, frame, mask)
         self._frame, self._mask = frame, mask
-        self.view_centres.append([float(x) for x in view_centre(frame, self.workcell.table_z)[:2]])
+        self.record.view_centre.append([float(x) for x in view_centre(frame, self.workcell.table_z)[:2]])
         return coverage(mask)
 
     def _capture(self) -> tuple[Frame, np.ndarray]:
         frame = self.workcell.observe()
-        return frame, segment_cloth(frame.rgb, self.segment, self._cloth_colour)
+        with self.timer.stage(SEGMENTATION_AND_POLICY):
+            return frame, segment_cloth(frame.rgb, self.segment, self._cloth_colour)
 
     def _cloth_centre_off_view(self, frame: Frame, mask: np.ndarray) -> tuple[float, float] | None:
         """The table point (x, y) under the segmented cloth's centre of mass, when it lies more
@@ -138,28 +138,28 @@ class FlattenEnv(gymnasium.Env):
         rng = (options or {}).get("rng", self.np_random)
         if not isinstance(rng, np.random.Generator):
             raise ValueError(f"options['rng'] must be a numpy.random.Generator, got {type(rng).__name__}")
-        self.coverages, self.relative_coverages, self.refused = [], [], []
-        self.cloth_coverages, self.cloth_in_view, self.view_centres = [], [], []
-        self.steps, self.stop_reason, self.success = 0, "", False
+        self.record, self.refused = new_record(), []
         refusal = self.workcell.arm.observe_over(None)  # every trial starts from the configured view
         if refusal:
             raise BackendError(f"the configured observe pose: {refusal}")
         self._cloth_colour = None
-        self.workcell.make_flat()  # 1
-        self.full_coverage = self._look(0, "flat")  # 2
-        if self.full_coverage <= 0:
+        steps = self.workcell.operator_steps
+        steps.make_flat()  # 1
+        self.record.full_coverage = self._look(0, "flat")  # 2
+        if self.record.full_coverage <= 0:
             raise NoClothError("the flat cloth is not in view (coverage 0); check the camera and segmentation")
         # the cloth alone on the table: its colour tells it from whatever else comes into view
         if self._frame is not None and self._mask is not None:
             self._cloth_colour = fit_cloth_colour(self._frame.rgb, self._mask, self.segment)
-        self.workcell.make_wrinkles(rng)  # 3
+        steps.make_wrinkles(rng)  # 3
         self._record_coverage(self._look(0, "wrinkled"))
+        self.record.initial_coverage = self.record.coverage[0]
         self._judge(self.workcell.health())
         return self._observation(), self._info()
 
     def step(self, action: Action | np.ndarray | Any) -> tuple[dict, float, bool, bool, dict]:
         """Steps 5-6 for the operation point and direction of `action` (step 4's choice)."""
-        if self.stop_reason:  # over (also when reset's capture was already flat): nothing moves
+        if self.record.stop_reason:  # over (also when reset's capture was already flat): nothing moves
             return self._observation(), 0.0, *self._ended(), self._info()
         if self._frame is None:
             raise RuntimeError("FlattenEnv.step before reset()")
@@ -173,71 +173,87 @@ class FlattenEnv(gymnasium.Env):
         if refusal:
             if self.protocol.on_unreachable == "stop" or len(self.refused) + 1 >= self.protocol.max_refusals:
                 tried = f" (after {len(self.refused) + 1} operation points)" if self.refused else ""
-                self.stop_reason = f"unreachable: {refusal}{tried}"
+                self.record.stop_reason = f"unreachable: {refusal}{tried}"
                 self._settle_success()
                 return self._observation(), 0.0, *self._ended(), self._info(refusal)
             self.refused.append(action.pixel)
             return self._observation(), 0.0, False, False, self._info(refusal)
-        before = self.relative_coverages[-1]
+        before = self.record.relative_coverage[-1]
         drag: DragResult = arm.press_drag(start, direction, self.protocol.drag_distance_m)  # 5
         trouble = self.workcell.health()
         if trouble:  # the drag broke the simulation: no capture of what is left
             self._judge(trouble)
             return self._observation(), 0.0, *self._ended(), self._info()
-        self._record_coverage(self._look(self.steps + 1, "after_drag"))  # 6
-        self.steps += 1
+        self._record_coverage(self._look(self.record.steps + 1, "after_drag"))  # 6
+        self.record.steps += 1
         record = StepRecord(
-            step=self.steps, pixel=list(action.pixel), direction_px=list(action.direction),
+            step=self.record.steps, pixel=list(action.pixel), direction_px=list(action.direction),
             start_base=[float(x) for x in start], direction_base=[float(x) for x in direction],
-            coverage=self.coverages[-1], relative_coverage=self.relative_coverages[-1],
+            coverage=self.record.coverage[-1], relative_coverage=self.record.relative_coverage[-1],
             max_normal_force=float(drag.max_normal_force), drag_completed=bool(drag.completed),
             fallback=action.info.get("fallback"), refused=len(self.refused),
         )
         self.refused = []
-        self.observer.on_action(self.steps, frame, action, record)
+        self.record.actions.append(record)
+        with self.timer.stage(RECORDING):
+            self.observer.on_action(self.record.steps, frame, action, record)
         self._judge(self.workcell.health())  # 7
-        return (self._observation(), self.relative_coverages[-1] - before, *self._ended(),
+        return (self._observation(), self.record.relative_coverage[-1] - before, *self._ended(),
                 self._info() | {"record": record})
 
     def _record_coverage(self, current: float) -> None:
-        self.coverages.append(current)
-        self.relative_coverages.append(relative_coverage(current, self.full_coverage))
-        whole = self.workcell.cloth_coverage()
-        if whole is not None:
-            self.cloth_coverages.append(whole)
-        truth = self.workcell.ground_truth() or {}
-        if self._frame is not None and "vertices" in truth and "faces" in truth:
+        rec = self.record
+        rec.coverage.append(current)
+        rec.relative_coverage.append(relative_coverage(current, rec.full_coverage))
+        truth = self.workcell.truth
+        if truth is None:
+            return
+        rec.cloth_relative_coverage.append(truth.cloth_coverage())
+        mesh = truth.ground_truth()
+        if self._frame is not None and "vertices" in mesh and "faces" in mesh:
             frame = self._frame
-            self.cloth_in_view.append(share_in_view(truth["vertices"], truth["faces"], frame.intrinsics,
-                                                    invert(frame.base_T_cam)))
+            rec.cloth_in_view.append(share_in_view(mesh["vertices"], mesh["faces"], frame.intrinsics,
+                                                   invert(frame.base_T_cam)))
 
     def _judge(self, trouble: str | None) -> None:
         """Step 7: whether the episode is over after a capture, in the protocol's order."""
-        p, r = self.protocol, self.relative_coverages[-1] if self.relative_coverages else 0.0
+        p, rec = self.protocol, self.record
+        r = rec.relative_coverage[-1] if rec.relative_coverage else 0.0
         if trouble:
-            self.stop_reason = f"{self.workcell.trouble_kind}: {trouble}"
+            rec.stop_reason = f"{self.workcell.trouble_kind}: {trouble}"
             return
         if r > p.max_relative_coverage:
-            self.stop_reason = (f"bad_view: R = {r:.2f} is more than the flat cloth could cover "
+            rec.stop_reason = (f"bad_view: R = {r:.2f} is more than the flat cloth could cover "
                                 f"(protocol.max_relative_coverage {p.max_relative_coverage}); "
                                 "something else was segmented as cloth")
         elif p.stop_at_flat and is_flat(r, p.flat_threshold):
-            self.success, self.stop_reason = True, "flat"
-        elif self.steps >= p.max_steps:
-            self.stop_reason = "max_steps"
+            rec.success, rec.stop_reason = True, "flat"
+        elif rec.steps >= p.max_steps:
+            rec.stop_reason = "max_steps"
         self._settle_success()
 
     def _settle_success(self) -> None:
         """A fixed-horizon episode (stop_at_flat false) succeeds when its last R is flat,
         however it ended, unless the view was bad or the workcell in trouble."""
-        if self.stop_reason and not self.protocol.stop_at_flat and not self.stop_reason.startswith("bad_view"):
-            self.success = is_flat(self.relative_coverages[-1], self.protocol.flat_threshold)
+        rec = self.record
+        if rec.stop_reason and not self.protocol.stop_at_flat and not rec.stop_reason.startswith("bad_view"):
+            rec.success = is_flat(rec.relative_coverage[-1], self.protocol.flat_threshold)
+
+    def stop(self, reason: str) -> None:
+        """End the episode for a reason of the caller's (a method that found no cloth, a
+        person who timed out): the record keeps it; on a fixed horizon it is judged by its
+        last R, as any other end."""
+        if not self.record.stop_reason:
+            self.record.stop_reason = reason
+            if not self.protocol.stop_at_flat:
+                self.record.success = is_flat(self.record.relative_coverage[-1], self.protocol.flat_threshold)
 
     def _ended(self) -> tuple[bool, bool]:
         """(terminated, truncated): a max_steps end is the horizon, every other end the task's."""
-        if not self.stop_reason:
+        reason = self.record.stop_reason
+        if not reason:
             return False, False
-        return self.stop_reason != "max_steps", self.stop_reason == "max_steps"
+        return reason != "max_steps", reason == "max_steps"
 
     # --- what the caller gets -----------------------------------------------------------
     def _observation(self) -> dict[str, np.ndarray]:
@@ -246,22 +262,29 @@ class FlattenEnv(gymnasium.Env):
         return {"rgb": self._frame.rgb.copy(), "mask": self._mask.astype(np.uint8)}
 
     def _info(self, refusal: str | None = None) -> dict[str, Any]:
-        frame = self._frame
-        assert frame is not None
-        info: dict[str, Any] = {
-            "depth": None if frame.depth is None else frame.depth.copy(), "intrinsics": frame.intrinsics,
-            "base_T_cam": frame.base_T_cam.copy(), "mask": None if self._mask is None else self._mask.copy(),
-            "R": self.relative_coverages[-1],
-            "cloth_R": self.cloth_coverages[-1] if self.cloth_coverages else None,
-            "cloth_in_view": self.cloth_in_view[-1] if self.cloth_in_view else None,
-            "coverage": self.coverages[-1], "full_coverage": self.full_coverage, "steps": self.steps,
-            "refused": tuple(self.refused), "refusal": refusal,
-        }
-        if self.stop_reason:
-            info |= {"stop_reason": self.stop_reason, "success": self.success}
+        frame, mask, rec = self._frame, self._mask, self.record
+        assert frame is not None and mask is not None
+        privileged = None
         if self.privileged:
             cell = self.workcell
-            info["privileged"] = Privileged(cell.ground_truth() or {}, cell.table_z, cell.arm.press_refusal)
+            mesh = cell.truth.ground_truth() if cell.truth is not None else {}
+            privileged = Privileged(mesh, cell.table_z, cell.arm.press_refusal)
+        info: dict[str, Any] = {
+            "depth": None if frame.depth is None else frame.depth.copy(), "intrinsics": frame.intrinsics,
+            "base_T_cam": frame.base_T_cam.copy(), "mask": mask.copy(),
+            "R": rec.relative_coverage[-1],
+            "cloth_R": rec.cloth_relative_coverage[-1] if rec.cloth_relative_coverage else None,
+            "cloth_in_view": rec.cloth_in_view[-1] if rec.cloth_in_view else None,
+            "coverage": rec.coverage[-1], "full_coverage": rec.full_coverage, "steps": rec.steps,
+            "refused": tuple(self.refused), "refusal": refusal,
+            "observation": Observation(rgb=frame.rgb, depth=frame.depth, intrinsics=frame.intrinsics,
+                                       base_T_cam=frame.base_T_cam, mask=mask, refused=tuple(self.refused),
+                                       privileged=privileged),
+        }
+        if rec.stop_reason:
+            info |= {"stop_reason": rec.stop_reason, "success": rec.success}
+        if privileged is not None:
+            info["privileged"] = privileged
         return info
 
     def render(self) -> np.ndarray | None:
@@ -285,25 +308,24 @@ def make_env(backend: str = "sapien", overrides: list[str] | tuple[str, ...] = (
     """The environment of `python -m flatten.run backend=BACKEND OVERRIDES...`: the same
     config (conf/, with its checks: a bad key or value is one UsageError line), the
     workcell it builds (and owns) and the hand-eye calibration it uses."""
-    from backends.registry import make_workcell
+    from flatten.backends import make_workcell
     from flatten.config import check_choice, compose_trial
 
     check_choice("backend", backend)
     _, spec = compose_trial([f"backend={backend}", *overrides])
-    cell = make_workcell(spec.backend, spec.backend_settings, spec.operator)
+    cell = make_workcell(spec.backend, spec.backend_config, spec.operator)
     if spec.hand_eye is not None:
         cell.tool_T_cam = spec.hand_eye
     return FlattenEnv(cell, spec.protocol, spec.segment, owns_workcell=True, render_mode=render_mode)
 
 
-def observation_for_policy(obs: dict[str, np.ndarray], info: dict[str, Any]) -> Observation:
-    """The framework's `Observation` of a step (what `Policy.act` takes)."""
-    return Observation(rgb=obs["rgb"], depth=info["depth"], intrinsics=info["intrinsics"],
-                       base_T_cam=info["base_T_cam"], mask=info["mask"], refused=info["refused"],
-                       privileged=info.get("privileged"))
+def new_record() -> TrialResult:
+    """An episode's record before its first capture."""
+    return TrialResult(full_coverage=0.0, initial_coverage=0.0, coverage=[], relative_coverage=[], steps=0,
+                       success=False, stop_reason="", wall_time_s=0.0)
 
 
 if ENV_ID not in gymnasium.registry:  # (importing this module twice, e.g. by a test's reload)
     gymnasium.register(id=ENV_ID, entry_point="flatten.env:make_env")
 
-__all__ = ["ENV_ID", "FlattenEnv", "action_from_array", "make_env", "observation_for_policy"]
+__all__ = ["ENV_ID", "FlattenEnv", "action_from_array", "make_env", "new_record"]

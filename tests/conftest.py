@@ -14,20 +14,15 @@ def rng() -> np.random.Generator:
     return np.random.default_rng(1234)
 
 
-def synthetic_run(out: Path, monkeypatch, *overrides: str) -> dict:
-    """`flatten.cli.run.run_job` of a quick random trial on the synthetic workcell (milliseconds:
+def synthetic_run(out: Path, *overrides: str) -> dict:
+    """`flatten.cli.run.run_job` of a quick random trial on the synthetic backend (milliseconds:
     no simulator starts), with `overrides`."""
-    from hydra import compose, initialize_config_dir
+    from flatten.cli.run import run_job
+    from flatten.config import compose_config
 
-    import flatten.run
-    from flatten.config import CONF_DIR
-    from flatten.record.testing import SyntheticWorkcell
-
-    monkeypatch.setattr(flatten.cli.run, "make_workcell", lambda *args: SyntheticWorkcell(gain=0.6))
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose("config", overrides=["method=random", "protocol=quick", "record.rerun=false", "record.mcap=false",
-                                           "perception=default", *overrides])
-    return flatten.cli.run.run_job(cfg, out)
+    cfg = compose_config(["backend=synthetic", "method=random", "protocol=quick", "record.rerun=false",
+                          "record.mcap=false", *overrides])
+    return run_job(cfg, out)
 
 
 # The longest tests, longest first (their durations in make test on 2 cores at 8185053; the

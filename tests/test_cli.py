@@ -81,37 +81,45 @@ def test_a_bench_stays_on_the_core_it_was_given_or_started_on():
 
 
 def test_stage_clock_counts_each_second_once_in_the_innermost_stage():
-    """Exclusive time: a stage called inside another (the cloth stepped by the arm's hook)
-    counts for itself only, so the stages add up to the wall time."""
+    """Exclusive time: a stage entered inside another (the cloth stepped by the arm) counts
+    for itself only, so the stages add up to the wall time; the cloth stepped while the
+    operator wrinkles counts as wrinkling."""
     import time
 
     from flatten.benchmarks.stage_clock import StageClock
+    from flatten.timing import ARM_FREE_SPACE, CLOTH_STEPS, RENDER, WRINKLING
 
     class Cloth:
+        def __init__(self, timer):
+            self.timer = timer
+
         def step(self):
-            time.sleep(0.02)
+            with self.timer.stage(CLOTH_STEPS):
+                time.sleep(0.02)
 
     class Arm:
-        def __init__(self, cloth):
-            self.cloth = cloth
+        def __init__(self, cloth, timer):
+            self.cloth, self.timer = cloth, timer
 
         def move(self):
-            time.sleep(0.01)
-            self.cloth.step()
-            self.cloth.step()
+            with self.timer.stage(ARM_FREE_SPACE):
+                time.sleep(0.01)
+                self.cloth.step()
+                self.cloth.step()
 
-    clock, cloth = StageClock(), Cloth()
-    arm = Arm(cloth)
-    clock.wrap(cloth, "step", "cloth steps")
-    clock.wrap(arm, "move", "arm physics, free space")
+    clock = StageClock()
+    cloth = Cloth(clock)
+    arm = Arm(cloth, clock)
     t0 = time.perf_counter()
-    with clock.stage("render"):
+    with clock.stage(RENDER):
         time.sleep(0.01)
         arm.move()
+    with clock.stage(WRINKLING):
+        cloth.step()
     total = time.perf_counter() - t0
     s = clock.seconds
-    assert clock.calls["cloth steps"] == 2 and 0.04 <= s["cloth steps"] < 0.06
-    assert 0.01 <= s["arm physics, free space"] < 0.02 and 0.01 <= s["render"] < 0.02
+    assert clock.calls[CLOTH_STEPS] == 2 and 0.04 <= s[CLOTH_STEPS] < 0.06
+    assert 0.01 <= s[ARM_FREE_SPACE] < 0.02 and 0.01 <= s[RENDER] < 0.02 and 0.02 <= s[WRINKLING] < 0.03
     rows = {r["stage"]: r for r in clock.table(total)}
     assert abs(sum(r["wall_s"] for r in rows.values()) - total) < 0.02
 

@@ -22,10 +22,8 @@ def spec_for(*overrides: str) -> TrialSpec:
 def test_the_warp_cloth_steps_at_its_bending_models_substep_unless_told(overrides, substep_dt):
     """backend.solver.substep_dt is listed (null) in the SAPIEN config, so the run's command line
     sets it as it is; left null, the springs step at 1/1200 s and the hinges at 1/2400 s."""
-    from backends.registry import backend_config
-
     spec = spec_for(*overrides)
-    assert backend_config(spec.backend, spec.backend_config, spec.cloth).cloth.substep_dt == pytest.approx(substep_dt)
+    assert spec.backend_config.cloth.substep_dt == pytest.approx(substep_dt)
 
 
 def gabor_file(name: str) -> dict:

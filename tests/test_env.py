@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+from backends.synthetic.workcell import SyntheticWorkcell
 from flatten.env import ENV_ID, FlattenEnv, action_from_array
 from flatten.hal import DragResult
 from flatten.perception.segmentation import SegmentParams
 from flatten.procedure import ProtocolParams, run_trial
-from flatten.record.testing import SyntheticWorkcell
 
 
 def synthetic_env(**protocol) -> FlattenEnv:
@@ -108,8 +108,7 @@ def test_actions_are_pixels_and_an_angle_in_the_image():
 
 def test_the_procedure_is_the_environments_loop():
     """run_trial's result is what stepping the environment with the same method gives."""
-    from flatten.env import observation_for_policy
-    from flatten.policies import make_policy
+    from flatten.policies.registry import make_policy
 
     protocol = ProtocolParams(max_steps=4, flat_threshold=0.999)
     result = run_trial(SyntheticWorkcell(gain=0.6), make_policy("random"), protocol, SegmentParams(),
@@ -119,9 +118,9 @@ def test_the_procedure_is_the_environments_loop():
     obs, info = env.reset(options={"rng": np.random.default_rng(wrinkle_seed)})
     policy, rng, done = make_policy("random"), np.random.default_rng(policy_seed), False
     while not done:
-        obs, _, terminated, truncated, info = env.step(policy.act(observation_for_policy(obs, info), rng))
+        obs, _, terminated, truncated, info = env.step(policy.act(info["observation"], rng))
         done = terminated or truncated
-    assert result.relative_coverage == env.relative_coverages
+    assert result.relative_coverage == env.record.relative_coverage
     assert result.stop_reason == info["stop_reason"] and result.steps == info["steps"] == 4
 
 
@@ -164,23 +163,22 @@ def test_gymnasium_make_runs_a_random_agent_on_sapien():
 
 
 def test_only_a_method_that_declares_it_gets_the_ground_truth():
-    from flatten.env import observation_for_policy
-    from flatten.policies import image_policy_names, policy_class
+    from flatten.policies.registry import image_policy_names, policy_class
 
     assert [n for n in ("oracle", "random", "proposed", "human", "replay") if policy_class(n).needs_ground_truth] == ["oracle"]
     assert image_policy_names() == ["heuristic", "learned", "proposed", "random"]
     for privileged in (False, True):
         env = FlattenEnv(SyntheticWorkcell(gain=0.6), ProtocolParams(), SegmentParams(), privileged=privileged)
         obs, info = env.reset(seed=0)
-        seen = observation_for_policy(obs, info).privileged
+        seen = info["observation"].privileged
         assert (seen is not None) == privileged
     assert seen.table_z == 0.0 and seen.press_refusal(np.zeros(3), np.array([1.0, 0, 0]), 0.08) is None
-    np.testing.assert_array_equal(seen.ground_truth["vertices"], env.workcell.ground_truth()["vertices"])
+    np.testing.assert_array_equal(seen.ground_truth["vertices"], env.workcell.truth.ground_truth()["vertices"])
 
 
 def test_the_oracle_without_a_mesh_is_one_line():
     from flatten.errors import UsageError
-    from flatten.policies import make_policy
+    from flatten.policies.registry import make_policy
 
     with pytest.raises(UsageError, match="cloth mesh") as err:
         run_trial(SyntheticWorkcell(gain=0.6, mesh=False), make_policy("oracle"), ProtocolParams(max_steps=1),
@@ -208,13 +206,13 @@ def test_the_view_follows_a_towel_that_a_drag_slid_whole():
         fixed_pose = info["base_T_cam"].copy()
         for _ in range(3):
             obs, _, _, _, info = env.step(on_cloth(info))
-        truth = env.workcell.ground_truth()
+        truth = env.workcell.truth.ground_truth()
         fixed_share = share_in_view(truth["vertices"], truth["faces"], info["intrinsics"], invert(fixed_pose))
-        moved = np.asarray(env.view_centres[-1]) - env.view_centres[0]
-        print(f"sapien, 3 drags of 8 cm along -y: R {[round(r, 3) for r in env.relative_coverages]}, share in "
-              f"view {[round(s, 3) for s in env.cloth_in_view]}, the view moved {np.round(moved, 3).tolist()} m, "
+        moved = np.asarray(env.record.view_centre[-1]) - env.record.view_centre[0]
+        print(f"sapien, 3 drags of 8 cm along -y: R {[round(r, 3) for r in env.record.relative_coverage]}, share in "
+              f"view {[round(s, 3) for s in env.record.cloth_in_view]}, the view moved {np.round(moved, 3).tolist()} m, "
               f"the fixed view would see {fixed_share:.3f}")
-        assert min(env.cloth_in_view) >= 0.98
+        assert min(env.record.cloth_in_view) >= 0.98
         assert fixed_share < 0.9  # the drags did take the towel out of the fixed view
         assert moved[1] < -0.15 and abs(moved[0]) < 0.05
         assert info["R"] >= 0.97

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from backends.synthetic.workcell import SyntheticWorkcell
 from flatten.perception.segmentation import SegmentParams
-from flatten.policies import make_policy
+from flatten.policies.registry import make_policy
 from flatten.procedure import ProtocolParams, run_trial
-from flatten.record.testing import SyntheticWorkcell
-from flatten.report import Trial
+from flatten.report.results import LoadedTrial
 
 
 def trial(cell: SyntheticWorkcell, **protocol) -> object:
@@ -28,7 +28,7 @@ def test_a_view_with_more_than_the_flat_cloth_stops_as_bad_view_never_flat():
     assert result.stop_reason.startswith("bad_view: R = 1.")
     assert "protocol.max_relative_coverage 1.15" in result.stop_reason
     # the report leaves such a trial out, as it does an unstable simulation
-    row = Trial(path=None, method="random", operator="x", trial=0, steps=result.steps, success=result.success,
+    row = LoadedTrial(path=None, method="random", operator="x", trial=0, steps=result.steps, success=result.success,
                 stop_reason=result.stop_reason, relative_coverage=result.relative_coverage)
     assert row.excluded
     # a looser bound lets the same trial count as flat: the bound is what decides
@@ -84,9 +84,7 @@ class AlreadyFlatCell(SyntheticWorkcell):
     def __init__(self, per_drag: float = 1.0) -> None:
         super().__init__()
         self.per_drag = per_drag
-
-    def make_wrinkles(self, rng) -> None:
-        pass
+        self.operator_steps.make_wrinkles = lambda rng: None  # type: ignore[method-assign]
 
     def drag_done(self) -> None:
         self.state.scale *= self.per_drag

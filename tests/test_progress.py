@@ -15,7 +15,7 @@ STEP = re.compile(r"\[random moderate t0\] step (\d+)/(\d+): R (\d\.\d{3}) \(([+
 
 
 def test_a_trial_prints_a_line_per_stage_and_step(tmp_path, monkeypatch, capsys):
-    record = synthetic_run(tmp_path, monkeypatch)
+    record = synthetic_run(tmp_path)
     lines = capsys.readouterr().err.splitlines()
     assert lines[0].startswith("[random moderate t0] flat cloth in view: C 0.")
     assert lines[1].startswith("[random moderate t0] wrinkled: R ")
@@ -30,9 +30,9 @@ def test_a_trial_prints_a_line_per_stage_and_step(tmp_path, monkeypatch, capsys)
 
 
 def test_verbose_false_prints_nothing_but_the_record_is_the_same(tmp_path, monkeypatch, capsys):
-    quiet = synthetic_run(tmp_path / "quiet", monkeypatch, "verbose=false")
+    quiet = synthetic_run(tmp_path / "quiet", "verbose=false")
     assert capsys.readouterr().err == ""
-    loud = synthetic_run(tmp_path / "loud", monkeypatch)
+    loud = synthetic_run(tmp_path / "loud")
     assert quiet["relative_coverage"] == loud["relative_coverage"] and quiet["actions"] == loud["actions"]
     stored = json.loads((tmp_path / "quiet" / "results.json").read_text())
     assert flatten.cli.run.comparable_config(stored["config"]) == flatten.cli.run.comparable_config(loud["config"])

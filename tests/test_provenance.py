@@ -10,14 +10,10 @@ import subprocess
 from importlib.metadata import version
 
 import numpy as np
-from conftest import REPO
-from hydra import compose, initialize_config_dir
+from conftest import REPO, synthetic_run
 
-import flatten.cli.run
-from flatten.config import CONF_DIR
 from flatten.provenance import PACKAGES, git_state, provenance
 from flatten.record import read_mcap
-from flatten.record.testing import SyntheticWorkcell
 
 
 def test_in_this_checkout_the_commit_is_head_and_the_fields_are_typed():
@@ -68,13 +64,9 @@ def test_no_git_and_a_missing_package_are_none(monkeypatch):
                  "versions": {"numpy": np.__version__, "no-such-package-flatten": None}}
 
 
-def test_every_results_json_and_trial_mcap_carry_it(tmp_path, monkeypatch):
-    # run_job on the synthetic workcell (milliseconds), so no simulator starts
-    monkeypatch.setattr(flatten.cli.run, "make_workcell", lambda *args: SyntheticWorkcell(gain=0.6))
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose("config", overrides=["method=random", "protocol=quick", "record.rerun=false",
-                                           "perception=default"])
-    record = flatten.cli.run.run_job(cfg, tmp_path)
+def test_every_results_json_and_trial_mcap_carry_it(tmp_path):
+    # run_job on the synthetic backend (milliseconds), so no simulator starts
+    record = synthetic_run(tmp_path, "record.mcap=true")
     stored = json.loads((tmp_path / "results.json").read_text())
     assert stored["provenance"] == record["provenance"]
     assert set(stored["provenance"]) == {"commit", "dirty", "versions"} and len(stored["provenance"]["commit"]) == 40

@@ -6,13 +6,33 @@ Nothing here imports a driver at module level: `backends.real.config` validates 
 without franky or pyrealsense2 installed.
 """
 
-from backends.spec import BackendSpec
+from __future__ import annotations
+
+from typing import Any
+
+from flatten.backends import BackendSpec
+from flatten.cloth import ClothSpec
+from flatten.hal import Workcell
+from flatten.operators import CrumpleStyle
+
+
+def _config(values: dict[str, Any], cloth: ClothSpec | None) -> Any:
+    from backends.real.config import RealConfig
+
+    return RealConfig.from_dict(values, cloth)
+
+
+def _workcell(config: Any, style: CrumpleStyle) -> Workcell:
+    from backends.real.workcell import RealWorkcell
+
+    return RealWorkcell(config, style)
+
 
 SPEC = BackendSpec(
     name="real",
     summary="a Franka arm (franky or panda-py) and a RealSense D435, with a person at the cell",
     simulated=False,
-    config="backends.real.config:RealConfig",
-    workcell="backends.real.workcell:make_real_workcell",
+    config=_config,
+    workcell=_workcell,
     bench=None,
 )

@@ -19,7 +19,8 @@ from flatten.cli.perceive import read_rgb
 from flatten.overlay import draw_overlay
 from flatten.perception import NoClothError
 from flatten.perception.segmentation import SegmentParams, segment_cloth
-from flatten.policies import Observation, make_policy
+from flatten.policies.base import Observation
+from flatten.policies.registry import make_policy
 
 REAL = Path(__file__).resolve().parents[3] / "shared" / "real-cloth"
 PHOTOS = ["towel-on-table/test_step_0_rgb.png", "towel-on-table/test_step_2_rgb.png", "clopema/cloC01158.png",

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from flatten.report import find_results, load_trial, stop_kind
+from flatten.report.results import find_results, load_trial, stop_kind
 
 # The paper's real-robot result: average steps, easy / hard tasks (its Table I).
 PAPER = {"random": (7.00, 9.36), "heuristic": (5.80, 9.50), "proposed": (7.00, 8.75), "human": (4.50, 6.45)}

@@ -24,7 +24,8 @@ REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
 from flatten.errors import UsageError, fail  # noqa: E402
-from flatten.report import ci95, mean_or_none, stop_kind  # noqa: E402
+from flatten.report.results import stop_kind  # noqa: E402
+from flatten.report.stats import ci95, mean_or_none  # noqa: E402
 
 
 def ending(result: dict) -> str:

@@ -32,8 +32,9 @@ from flatten.geometry import depth_at, direction_to_base, pixel_to_base
 from flatten.hal import Intrinsics
 from flatten.perception import NoClothError
 from flatten.perception.gabor import GaborParams
-from flatten.policies import Observation, make_policy
+from flatten.policies.base import Observation
 from flatten.policies.oracle import ClothErrors, plan_drags
+from flatten.policies.registry import make_policy
 
 OPERATORS = ("gentle", "moderate", "heavy")
 GRID = {
@@ -50,18 +51,18 @@ def capture_states(backend: str, trials: range, cache: Path) -> dict[str, np.nda
     """The wrinkled cloth of every (operator, trial): image, depth, camera, mesh."""
     if cache.exists():
         return dict(np.load(cache))
-    from backends.registry import make_workcell
+    from flatten.backends import make_workcell
     from flatten.config import compose_trial
 
     rows: dict[str, list] = {k: [] for k in ("rgb", "depth", "K", "base_T_cam", "vertices", "rest", "table_z", "label")}
     for operator in OPERATORS:
         specs = [compose_trial([f"backend={backend}", f"operator={operator}", f"trial={t}"])[1] for t in trials]
-        with make_workcell(backend, specs[0].backend_settings, specs[0].operator) as cell:
+        with make_workcell(backend, specs[0].backend_config, specs[0].operator) as cell:
             for spec in specs:
-                cell.make_flat()
-                cell.make_wrinkles(np.random.default_rng(spec.seed))
+                cell.operator_steps.make_flat()
+                cell.operator_steps.make_wrinkles(np.random.default_rng(spec.seed))
                 frame = cell.observe()
-                truth = cell.ground_truth()
+                truth = cell.truth.ground_truth()
                 i = frame.intrinsics
                 rows["rgb"].append(frame.rgb)
                 rows["depth"].append(frame.depth)

@@ -22,7 +22,7 @@ REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
 from flatten.errors import UsageError, fail  # noqa: E402
-from flatten.report import stop_kind  # noqa: E402
+from flatten.report.results import stop_kind  # noqa: E402
 
 FLAT = 0.99
 

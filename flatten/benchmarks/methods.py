@@ -16,7 +16,8 @@ import numpy as np
 from flatten.errors import UsageError
 
 
-def trial_figures(record: dict[str, Any]) -> dict[str, float]:
+def result_figures(record: dict[str, Any]) -> dict[str, float]:
+    """What one trial's result (TrialResult.as_dict()) says for the comparison."""
     rc = record["relative_coverage"]
     return {"initial_R": rc[0], "steps": record["steps"], "success": float(record["success"]), "final_R": rc[-1],
             "gain_per_step": (rc[-1] - rc[0]) / max(1, record["steps"])}
@@ -39,9 +40,9 @@ def count_option(options: dict[str, str], key: str, default: int, least: int) ->
 
 
 def bench_methods(argv: list[str]) -> Iterator[dict[str, Any]]:
-    from backends.registry import make_workcell
+    from flatten.backends import make_workcell
     from flatten.config import check_choice, compose_trial
-    from flatten.policies import make_policy
+    from flatten.policies.registry import make_policy
     from flatten.procedure import run_trial
 
     options, hydra_args = split_options(argv, ("methods", "trials", "first_trial"))
@@ -55,9 +56,9 @@ def bench_methods(argv: list[str]) -> Iterator[dict[str, Any]]:
         figures = []
         for spec in method_specs:
             policy = make_policy(spec.method, **spec.policy_params())
-            with make_workcell(spec.backend, spec.backend_settings, spec.operator) as cell:
+            with make_workcell(spec.backend, spec.backend_config, spec.operator) as cell:
                 result = run_trial(cell, policy, spec.protocol, spec.segment, np.random.default_rng(spec.seed))
-            figures.append(trial_figures(result.as_dict()))
+            figures.append(result_figures(result.as_dict()))
         spec = method_specs[0]
         yield {"bench": "methods", "backend": spec.backend, "method": m, "operator": spec.operator.name,
                "protocol_max_steps": spec.protocol.max_steps, "trials": len(figures), "first_trial": first} | {

@@ -42,7 +42,8 @@ def bench_perception(frames: int = 50, reference_frames: int = 3, gabor: GaborPa
     from pathlib import Path
 
     from flatten.perception import wrinkle_map
-    from flatten.policies import Observation, make_policy
+    from flatten.policies.base import Observation
+    from flatten.policies.registry import make_policy
 
     cv2.setNumThreads(1)
     gabor = gabor or GaborParams()

@@ -22,7 +22,7 @@ DIRECTIONS = 24
 
 
 def bench_reach(argv: list[str]) -> Iterator[dict[str, Any]]:
-    from backends.registry import backend_spec, make_workcell, simulated_backends
+    from flatten.backends import backend_spec, make_workcell, simulated_backends
     from flatten.config import compose_trial
     from flatten.errors import UsageError
 
@@ -31,9 +31,9 @@ def bench_reach(argv: list[str]) -> Iterator[dict[str, Any]]:
         raise UsageError(f"the reach bench needs a simulated backend ({' or '.join(simulated_backends())})")
     d = spec.protocol.drag_distance_m
     disc = None
-    with make_workcell(spec.backend, spec.backend_settings, spec.operator) as cell:
+    with make_workcell(spec.backend, spec.backend_config, spec.operator) as cell:
         # where the simulated cell lays the flat towel (its typed config says)
-        centre = np.array([*spec.backend_settings.cloth_center_xy, cell.table_z])
+        centre = np.array([*spec.backend_config.cloth_center_xy, cell.table_z])
         for r in RINGS_M:
             refused = []  # directions (deg, 0 = +x away from the robot, 90 = its left)
             for k in range(DIRECTIONS):

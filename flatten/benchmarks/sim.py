@@ -12,7 +12,7 @@ from flatten.errors import UsageError
 
 def bench_sim(argv: list[str]):
     """Backend figures, then one protocol=quick trial timed end to end."""
-    from backends.registry import bench_backend
+    from flatten.backends import bench_backend
     from flatten.cli.run import run_job
     from flatten.config import compose_trial
 

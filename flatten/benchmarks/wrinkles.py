@@ -21,7 +21,7 @@ import numpy as np
 from flatten.benchmarks.methods import count_option, split_options
 from flatten.errors import UsageError
 from flatten.hal import Frame
-from flatten.policies import Action, Observation, PolicyBase, TrialStop
+from flatten.policies.base import Action, Observation, PolicyBase, TrialStop
 
 
 class _StopBeforeTheFirstDrag(PolicyBase):
@@ -46,7 +46,7 @@ class _KeepWrinkled:
 
 
 def bench_wrinkles(argv: list[str]) -> Iterator[dict[str, Any]]:
-    from backends.registry import make_workcell
+    from flatten.backends import make_workcell
     from flatten.config import check_choice, compose_trial
     from flatten.procedure import run_trial
 
@@ -67,7 +67,7 @@ def bench_wrinkles(argv: list[str]) -> Iterator[dict[str, Any]]:
             raise UsageError("the wrinkles bench needs a simulated backend (sapien or pybullet)")
         initial: list[float] = []
         shown: list[np.ndarray] = []
-        with make_workcell(spec.backend, spec.backend_settings, spec.operator) as cell:
+        with make_workcell(spec.backend, spec.backend_config, spec.operator) as cell:
             for spec in op_specs:
                 keep = _KeepWrinkled()
                 result = run_trial(cell, _StopBeforeTheFirstDrag(), spec.protocol, spec.segment,

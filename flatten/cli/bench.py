@@ -61,7 +61,7 @@ def main(argv: list[str]):
 
         return bench_methods(argv[1:])
     if positional[:1] == ["trial"]:
-        from flatten.benchmarks.trial import bench_trial
+        from flatten.benchmarks.timed_trial import bench_trial
 
         return bench_trial(argv[1:])
     if positional[:1] == ["reach"]:

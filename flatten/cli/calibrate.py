@@ -58,7 +58,7 @@ def calibrate(cell: Workcell, board: Chessboard, params: CalibrationParams, out:
     poses = plan_views(target, cell.tool_T_cam, params, np.random.default_rng(seed), cell.arm.reachable)
     calibrator = Calibrator(board, params)
     views = calibrator.collect(poses, cell.arm.move_to, cell.arm.tool_pose, cell.camera.capture)
-    result = calibrator.solve(views, truth=cell.true_tool_T_cam())
+    result = calibrator.solve(views, truth=None if cell.truth is None else cell.truth.true_tool_T_cam())
     summary: dict[str, Any] = {"hand_eye": str(out / "hand_eye.yaml"), "method": params.method,
                                "views": len(views), "of": len(poses),
                                "mean_reprojection_px": round(result.mean_reprojection_px, 4),
@@ -74,7 +74,7 @@ def calibrate(cell: Workcell, board: Chessboard, params: CalibrationParams, out:
 
 
 def main(argv: list[str]) -> dict[str, Any]:
-    from backends.registry import make_workcell
+    from flatten.backends import make_workcell
 
     positional, overrides = parse_overrides(argv)
     if positional:
@@ -89,7 +89,7 @@ def main(argv: list[str]) -> dict[str, Any]:
         check_choice("backend", str(overrides["backend"]))
     _, spec = compose_trial(hydra_overrides)
     board = Chessboard.from_yaml(BOARD_FILE)
-    with make_workcell(spec.backend, spec.backend_settings, spec.operator) as cell:
+    with make_workcell(spec.backend, spec.backend_config, spec.operator) as cell:
         summary = calibrate(cell, board, params, out, seed=int(seed))
     return {"backend": spec.backend} | summary
 

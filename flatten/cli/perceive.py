@@ -24,7 +24,8 @@ from flatten.overlay import draw_overlay
 from flatten.perception import NoClothError, center_of_mass
 from flatten.perception.gabor import GaborParams
 from flatten.perception.segmentation import SegmentParams, coverage_of, segment_cloth
-from flatten.policies import Observation, image_policy_names, make_policy, policy_names
+from flatten.policies.base import Observation
+from flatten.policies.registry import image_policy_names, make_policy, policy_names
 
 USAGE = ("usage: python -m flatten.perceive IMAGE [out=overlay.png] [method=proposed] [seed=0] [gabor.KEY=V] [segment.KEY=V] "
          "[method.params.KEY=V]")

@@ -13,7 +13,7 @@ import json
 import os
 import socket
 import sys
-from contextlib import nullcontext
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, cast
 
@@ -23,18 +23,19 @@ import numpy as np
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from backends.registry import make_workcell
-from flatten.benchmarks.stage_clock import StageClock
+from flatten.backends import make_workcell
 from flatten.config import CONF_DIR, GROUPS, TrialSpec, check_choice, compose_trial
 from flatten.errors import UsageError, fail
-from flatten.hal import BackendError, Frame
+from flatten.hal import BackendError, Frame, Workcell
 from flatten.perception import NoClothError
-from flatten.policies import Action, make_policy
+from flatten.policies.base import Action, Policy
+from flatten.policies.registry import make_policy
 from flatten.procedure import run_trial
 from flatten.progress import ProgressLines
 from flatten.provenance import provenance
 from flatten.record import Observers, RecordConfig, Recorder
 from flatten.record.recorder import Overlays
+from flatten.timing import RECORDING, SETUP, NoTimer, StageTimer
 from flatten.trial import StepRecord
 
 # Keys of the config that do not change a trial's outcome: a finished trial is not redone
@@ -78,59 +79,97 @@ def write_json_atomic(path: Path, data: dict[str, Any]) -> None:
     os.replace(tmp, path)
 
 
-def run_job(cfg: DictConfig, out_dir: Path, clock: StageClock | None = None) -> dict[str, Any]:
-    """One trial of `cfg` into `out_dir` (results.json, recordings, the step strip); `clock`
-    (the trial bench) times its stages."""
-    stage = clock.stage if clock is not None else (lambda name: nullcontext())
-    spec = TrialSpec.from_config(cfg)  # (every check: a sweep's jobs are not prevalidated one by one)
-    record_cfg = RecordConfig.from_config(OmegaConf.to_container(cfg.get("record"), resolve=True)
+@dataclass(frozen=True)
+class TrialJob:
+    """What one job is, made once from its config: the checked spec, the recordings' settings,
+    who it is (the identity every record carries), the config as resolved, the commit and
+    versions it runs with."""
+
+    spec: TrialSpec
+    record: RecordConfig
+    identity: dict[str, Any]
+    resolved: dict[str, Any]
+    origin: dict[str, Any]
+    verbose: bool
+    strip: bool
+
+    @classmethod
+    def from_config(cls, cfg: DictConfig) -> TrialJob:
+        spec = TrialSpec.from_config(cfg)  # (every check: a sweep's jobs are not prevalidated one by one)
+        record = RecordConfig.from_config(OmegaConf.to_container(cfg.get("record"), resolve=True)
                                           if cfg.get("record") is not None else None)
-    policy = make_policy(spec.method, **spec.policy_params())
+        identity = {"backend": spec.backend, "method": spec.method, "operator": spec.operator.name,
+                    "protocol": cfg.protocol.name, "trial": spec.trial, "seed": spec.seed}
+        resolved = cast(dict[str, Any], OmegaConf.to_container(cfg, resolve=True))  # a DictConfig's: str keys
+        return cls(spec, record, identity, resolved, provenance(), bool(cfg.get("verbose", True)),
+                   bool(cfg.get("strip", True)))
+
+
+def run_job(cfg: DictConfig, out_dir: Path, timer: StageTimer | None = None) -> dict[str, Any]:
+    """One trial of `cfg` into `out_dir` (results.json, recordings, the step strip): compose,
+    make, run, write. `timer` (the trial bench's clock) is told where the time goes."""
+    timer = timer or NoTimer()
+    job = TrialJob.from_config(cfg)
+    spec = job.spec
+    policy = make_policy(spec.method, **spec.policy_params())  # the trial's one method
     overlays = Overlays()  # (the strip and the recorder show the same drawing of each decision)
     strip = StepStrip(overlays)
-    resolved = cast(dict[str, Any], OmegaConf.to_container(cfg, resolve=True))  # a DictConfig's: str keys
-    identity = {
-        "backend": spec.backend, "method": spec.method, "operator": spec.operator.name,
-        "protocol": cfg.protocol.name, "trial": spec.trial, "seed": spec.seed,
-    }
-    origin = provenance()  # (once a job: the commit and versions it ran with)
-    with stage("setup"):
-        cell = make_workcell(spec.backend, spec.backend_settings, spec.operator)
+    with timer.stage(SETUP):
+        cell = make_workcell(spec.backend, spec.backend_config, spec.operator)
     with cell:
         if spec.hand_eye is not None:
             cell.tool_T_cam = spec.hand_eye
-        with stage("setup"):
-            recorder = Recorder(out_dir, record_cfg, workcell=cell, meta=identity | {"provenance": json.dumps(origin)},
-                                resolved_config=resolved, drag_distance_m=spec.protocol.drag_distance_m,
+        cell.set_timer(timer)
+        with timer.stage(SETUP):
+            recorder = Recorder(out_dir, job.record, workcell=cell,
+                                meta=job.identity | {"provenance": json.dumps(job.origin)},
+                                resolved_config=job.resolved, drag_distance_m=spec.protocol.drag_distance_m,
                                 overlays=overlays)
-        if clock is not None:
-            clock.attach(cell, policy, [strip, recorder])
-        try:
-            with clock.timing() if clock is not None else nullcontext():
-                lines = (ProgressLines(f"{spec.method} {spec.operator.name} t{spec.trial}", spec.protocol.max_steps)
-                         if cfg.get("verbose", True) else None)
-                result = run_trial(cell, policy, spec.protocol, spec.segment, np.random.default_rng(spec.seed),
-                                   Observers(strip, recorder, lines))
-        except BaseException as err:
-            try:  # finish the files with what there is; the trial's own error is what counts
-                recorder.close(error=f"{type(err).__name__}: {err}")
-            except Exception:
-                pass
-            raise
-        record = identity | result.as_dict() | {
-            "host": socket.gethostname(),
-            "provenance": origin,
-            "config": resolved,
-            "complete": True,
-        }
+        record = run_in_cell(job, cell, policy, Observers(strip, recorder, progress_lines(job)), recorder, timer)
+    write_outputs(out_dir, job, record, recorder, strip)
+    return record
+
+
+def progress_lines(job: TrialJob) -> ProgressLines | None:
+    spec = job.spec
+    if not job.verbose:
+        return None
+    return ProgressLines(f"{spec.method} {spec.operator.name} t{spec.trial}", spec.protocol.max_steps)
+
+
+def run_in_cell(job: TrialJob, cell: Workcell, policy: Policy, observers: Observers, recorder: Recorder,
+                timer: StageTimer) -> dict[str, Any]:
+    """The trial on `cell`, and its record; the recordings closed with it (or with the
+    error that ended it, which is then raised again)."""
+    spec = job.spec
+    try:
+        result = run_trial(cell, policy, spec.protocol, spec.segment, np.random.default_rng(spec.seed), observers,
+                           timer)
+    except BaseException as err:
+        try:  # finish the files with what there is; the trial's own error is what counts
+            recorder.close(error=f"{type(err).__name__}: {err}")
+        except Exception:
+            pass
+        raise
+    record = job.identity | result.as_dict() | {
+        "host": socket.gethostname(),
+        "provenance": job.origin,
+        "config": job.resolved,
+        "complete": True,
+    }
+    with timer.stage(RECORDING):
         recorder.close(record)
+    return record
+
+
+def write_outputs(out_dir: Path, job: TrialJob, record: dict[str, Any], recorder: Recorder, strip: StepStrip) -> None:
+    """results.json (last, atomically: a complete one means a finished trial) and steps.png."""
     if recorder.enabled:  # (its time is in trial.mcap's metadata "recording": results stay reproducible)
         record["recording"] = sorted(p.name for p in recorder.paths.values())
     out_dir.mkdir(parents=True, exist_ok=True)
-    if cfg.get("strip", True) and strip.tiles:
+    if job.strip and strip.tiles:
         cv2.imwrite(str(out_dir / "steps.png"), strip.image()[..., ::-1])
     write_json_atomic(out_dir / "results.json", record)
-    return record
 
 
 def comparable_config(config: Any) -> Any:

@@ -58,12 +58,21 @@ def load_weights(net: RotatedFCN, path: Path) -> None:
         raise CheckpointError(f"{path}: its weights do not fit {ARCH} as configured ({first[:160]})") from None
 
 
-def load_network(out: Path | str) -> tuple[RotatedFCN, dict[str, Any]]:
-    """The trained network of `out`, in eval mode, and its config."""
+def check_checkpoint(out: Path | str) -> dict[str, Any]:
+    """The config of the checkpoint directory `out`, checked (it exists, its architecture is
+    this version's, its weights file is there), without reading the weights."""
     out = Path(out)
     if not out.is_dir():
         raise CheckpointError(f"{out}: not found; give the out= directory of python -m flatten.train")
     config = read_config(out)
+    net_config(config, out)
+    return config
+
+
+def load_network(out: Path | str) -> tuple[RotatedFCN, dict[str, Any]]:
+    """The trained network of `out`, in eval mode, and its config."""
+    out = Path(out)
+    config = check_checkpoint(out)
     net = RotatedFCN(net_config(config, out))
     load_weights(net, out / "model.pt")
     net.eval()

@@ -19,12 +19,11 @@ from typing import Any
 
 import numpy as np
 
-from flatten.export import REWARD_COLUMNS
+from flatten.dataset_columns import ACTION_NAMES, IMAGE_KEY, REWARD_COLUMNS
 from flatten.learning.frame import net_inputs
 from flatten.perception.segmentation import SegmentParams, segment_cloth
 
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
-IMAGE_KEY = "observation.image"
 NEEDED_ACTIONS = ("u", "v", "du", "dv")
 EPISODE_KEYS = ("source", "backend", "method", "operator", "trial")  # where an episode came from, as exported
 # which change of R a sample's reward is: the camera's, or the whole cloth's, which a simulator
@@ -136,7 +135,7 @@ def _digest(files: Iterable[Path]) -> str:
 
 
 def _action_columns(names: list[str] | None, width: int, where: Path) -> list[int]:
-    names = list(names) if names else ["u", "v", "x", "y", "z", "du", "dv", "dx", "dy"][:width]
+    names = list(names) if names else ACTION_NAMES[:width]
     missing = [n for n in NEEDED_ACTIONS if n not in names]
     if missing:
         raise DatasetError(f"{where}: its actions lack {', '.join(missing)} (names: {', '.join(names)})")

@@ -7,7 +7,7 @@ Two objectives (`TrainSettings.objective`):
   (times VALUE_SCALE), regressed at the drag each sample made, whichever method made it;
   the policy takes the best predicted change. Unlike cloning, it learns from bad drags too.
   `reward` picks which change of R: the camera's ("camera", which also falls when the cloth
-  slides out of the view) or the whole cloth's ("cloth", a simulator's mesh; flatten/export.py).
+  slides out of the view) or the whole cloth's ("cloth", a simulator's mesh; flatten/export/).
 
 Every random choice of step t (the batch, each sample's rotation and flip) comes from
 `step_rng(seed, t)`, and the weights start from a `torch.Generator` seeded

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import MISSING, dataclass, field, fields, is_dataclass
 from typing import Any, ClassVar, Protocol
 
 import numpy as np
@@ -16,7 +16,7 @@ from flatten.perception.segmentation import SegmentParams, segment_cloth
 @dataclass(frozen=True)
 class Privileged:
     """What only a simulator knows, handed to a method that declares `needs_ground_truth`
-    (the oracle): the workcell's ground truth (`Workcell.ground_truth()`: the cloth mesh and
+    (the oracle): the workcell's ground truth (`Workcell.truth.ground_truth()`: the cloth mesh and
     its flat rest shape), the table's height, and the arm's reach check
     (`press_refusal(start, direction, distance)`: why a press would be refused, or None)."""
 
@@ -25,7 +25,7 @@ class Privileged:
     press_refusal: Callable[[np.ndarray, np.ndarray, float], str | None]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Observation:
     """One top-down view. `mask` (bool H x W) is the cloth segmentation when the caller
     already has it; policies segment the image themselves otherwise. `refused`: operation
@@ -46,6 +46,19 @@ class Observation:
         check_rgb(self.rgb)
         if self.mask is not None:
             object.__setattr__(self, "mask", check_mask(self.mask, self.rgb.shape[:2]))
+
+    def __eq__(self, other: object) -> bool:
+        """The same view: equal arrays (what Gymnasium's checker asks of an env's info), the
+        privileged part aside."""
+        if not isinstance(other, Observation):
+            return NotImplemented
+        for name in ("rgb", "depth", "base_T_cam", "mask"):
+            a, b = getattr(self, name), getattr(other, name)
+            if (a is None) != (b is None) or a is not None and not np.array_equal(a, b, equal_nan=a.dtype.kind == "f"):
+                return False
+        return self.intrinsics == other.intrinsics and self.refused == other.refused
+
+    __hash__ = None  # type: ignore[assignment]  (holds arrays)
 
 
 @dataclass(frozen=True)
@@ -93,6 +106,34 @@ class PolicyBase:
 
     image_only: ClassVar[bool] = True
     needs_ground_truth: ClassVar[bool] = False
+
+    def check(self) -> None:
+        """The checks of the parameters' values (one-line ValueError), reading at most what a
+        parameter names (a file's header): a method's `__post_init__` runs them before it
+        makes what it needs (a detector, a network, a server)."""
+
+    @classmethod
+    def check_params(cls, params: dict[str, Any]) -> None:
+        """`check` on `params` without constructing the method: a trial's config is checked
+        before anything starts, and the method is then built once."""
+        if not is_dataclass(cls):
+            raise TypeError(f"{cls.__name__} is not a dataclass")
+        init = [f for f in fields(cls) if f.init]
+        unknown = sorted(set(params) - {f.name for f in init})
+        if unknown:
+            raise TypeError(f"unexpected parameter {unknown[0]!r}")
+        probe = object.__new__(cls)  # the fields alone, set as __init__ would set them
+        for f in init:
+            if f.name in params:
+                value = params[f.name]
+            elif f.default is not MISSING:
+                value = f.default
+            elif f.default_factory is not MISSING:
+                value = f.default_factory()
+            else:
+                raise TypeError(f"missing parameter {f.name!r}")
+            object.__setattr__(probe, f.name, value)
+        probe.check()
 
     def begin_trial(self, workcell: Any) -> None:
         pass

@@ -32,6 +32,9 @@ class HeuristicPolicy(PolicyBase):
     name: str = "heuristic"
 
     def __post_init__(self) -> None:
+        self.check()
+
+    def check(self) -> None:
         if self.max_corners < 1:
             raise ValueError(f"HeuristicPolicy.max_corners must be >= 1, got {self.max_corners}")
         if not 0.0 < self.quality < 1.0:

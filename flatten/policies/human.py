@@ -46,6 +46,14 @@ class HumanPolicy(PolicyBase):
     image_only: ClassVar[bool] = False  # a person decides
 
     def __post_init__(self) -> None:
+        self.check()
+        self._token = secrets.token_urlsafe(24)
+        self._detector = WrinkleDetector(self.gabor, self.segment)
+        self._exchange: Exchange | None = None
+        self._server: PageServer | None = None
+        self._thread: threading.Thread | None = None
+
+    def check(self) -> None:
         if not isinstance(self.host, str) or not self.host:
             raise ValueError(f"method.params.host must be an address, got {self.host!r}")
         if not isinstance(self.allow_remote, bool):
@@ -58,11 +66,6 @@ class HumanPolicy(PolicyBase):
         if (not isinstance(self.timeout_s, (int, float)) or isinstance(self.timeout_s, bool)
                 or not math.isfinite(self.timeout_s) or self.timeout_s <= 0):
             raise ValueError(f"method.params.timeout_s must be a positive number of seconds, got {self.timeout_s!r}")
-        self._token = secrets.token_urlsafe(24)
-        self._detector = WrinkleDetector(self.gabor, self.segment)
-        self._exchange: Exchange | None = None
-        self._server: PageServer | None = None
-        self._thread: threading.Thread | None = None
 
     @property
     def url(self) -> str | None:

@@ -43,6 +43,20 @@ class LearnedPolicy(PolicyBase):
     name: str = "learned"
 
     def __post_init__(self) -> None:
+        self.check()
+        import torch
+
+        from flatten.learning.checkpoint import CheckpointError, load_network
+
+        torch.set_num_threads(self.threads)
+        try:
+            self._net, self._config = load_network(self.checkpoint)
+        except CheckpointError as err:
+            raise ValueError(f"method.params.checkpoint: {err}") from None
+
+    def check(self) -> None:
+        """The parameters, PyTorch and the checkpoint's config.json (its architecture); the
+        weights are read once, when the policy is built."""
         if not self.checkpoint:
             raise ValueError("method.params.checkpoint is required: the out= directory of python -m flatten.train")
         if not isinstance(self.threads, int) or isinstance(self.threads, bool) or self.threads < 1:
@@ -51,14 +65,13 @@ class LearnedPolicy(PolicyBase):
                 or not 0 < self.max_angle_deg <= 180:
             raise ValueError(f"method.params.max_angle_deg must be a number in (0, 180], got {self.max_angle_deg!r}")
         try:
-            import torch
+            import torch  # noqa: F401 (the method needs it: say so before anything starts)
         except ImportError:
             raise ValueError("method=learned needs PyTorch: pip install -e '.[learn]'") from None
-        from flatten.learning.checkpoint import CheckpointError, load_network
+        from flatten.learning.checkpoint import CheckpointError, check_checkpoint
 
-        torch.set_num_threads(self.threads)
         try:
-            self._net, self._config = load_network(self.checkpoint)
+            check_checkpoint(self.checkpoint)
         except CheckpointError as err:
             raise ValueError(f"method.params.checkpoint: {err}") from None
 

@@ -116,6 +116,9 @@ class OraclePolicy(PolicyBase):
     needs_ground_truth: ClassVar[bool] = True
 
     def __post_init__(self) -> None:
+        self.check()
+
+    def check(self) -> None:
         for key in ("drag_distance_m", "influence_radius_m"):
             if not getattr(self, key) > 0:
                 raise ValueError(f"method.params.{key} must be positive, got {getattr(self, key)}")

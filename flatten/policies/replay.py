@@ -43,16 +43,21 @@ class ReplayPolicy(PolicyBase):
     image_only: ClassVar[bool] = False  # a recording decides
 
     def __post_init__(self) -> None:
-        if not isinstance(self.episode, int) or isinstance(self.episode, bool) or self.episode < 0:
-            raise ValueError(f"method.params.episode must be a non-negative integer, got {self.episode!r}")
-        if not self.source:
-            raise ValueError("method.params.source is required: a results.json, a JSON list of actions, "
-                             "or a dataset from python -m flatten.export")
+        self.check()
         try:
             self._actions = load_actions(Path(str(self.source)), self.episode)
         except SourceError as err:
             raise ValueError(f"method.params.source: {err}") from None
         self._next = 0
+
+    def check(self) -> None:
+        if not isinstance(self.episode, int) or isinstance(self.episode, bool) or self.episode < 0:
+            raise ValueError(f"method.params.episode must be a non-negative integer, got {self.episode!r}")
+        if not self.source:
+            raise ValueError("method.params.source is required: a results.json, a JSON list of actions, "
+                             "or a dataset from python -m flatten.export")
+        if not Path(str(self.source)).exists():
+            raise ValueError(f"method.params.source: {self.source}: not found")
 
     @property
     def actions(self) -> list[Recorded]:

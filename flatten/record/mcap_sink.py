@@ -52,7 +52,7 @@ from google.protobuf.timestamp_pb2 import Timestamp
 from mcap.writer import CompressionType, Writer
 from mcap_protobuf.schema import register_schema
 
-from flatten.record.recorder import Capture, Decision, jsonable
+from flatten.record.events import Capture, Decision, jsonable
 
 CHUNK_SIZE = 1 << 20  # a step's images are ~0.2-0.4 MB: one or two chunks a step
 PROFILE = ""

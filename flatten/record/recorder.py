@@ -15,9 +15,8 @@ and flushes it), so a killed process loses at most the step in flight.
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import cv2
 import numpy as np
@@ -25,80 +24,10 @@ import numpy as np
 from flatten.hal import Frame, Workcell
 from flatten.metrics import coverage as coverage_of
 from flatten.overlay import draw_overlay
-from flatten.policies import Action
+from flatten.policies.base import Action
 from flatten.record.config import RecordConfig
+from flatten.record.events import Capture, Decision, Sink
 from flatten.trial import StepRecord
-
-
-@dataclass
-class Capture:
-    """One camera capture and the workcell state beside it."""
-
-    index: int  # captures of the trial, 0 = flat
-    step: int
-    stage: str  # flat | wrinkled | after_drag
-    stamp: float  # the workcell's clock (s)
-    wall_ns: int  # when it was recorded (ns since the epoch)
-    frame: Frame
-    mask: np.ndarray
-    coverage: float
-    full_coverage: float | None
-    jpeg: bytes
-    mask_png: bytes
-    base_T_tool: np.ndarray | None = None
-    tool_T_cam: np.ndarray | None = None
-    joint_names: list[str] | None = None
-    joint_positions: np.ndarray | None = None
-    skeleton: np.ndarray | None = None  # (n, 3) joint origins, base frame
-    mesh_vertices: np.ndarray | None = None
-    mesh_faces: np.ndarray | None = None
-    depth_mm: np.ndarray | None = None  # uint16 millimetres, 0 = unknown
-
-    @property
-    def relative_coverage(self) -> float | None:
-        return self.coverage / self.full_coverage if self.full_coverage else None
-
-    def info(self) -> dict[str, Any]:
-        return {"frame": self.index, "step": self.step, "stage": self.stage, "stamp": self.stamp,
-                "coverage": self.coverage, "relative_coverage": self.relative_coverage}
-
-
-@dataclass
-class Decision:
-    """Action `step` (the press-and-drag that led to state `step`), decided on capture
-    `decided_on.index`, with what the policy saw."""
-
-    step: int
-    decided_on: Capture
-    action: Action
-    record: StepRecord
-    overlay_jpeg: bytes
-    wrinkle_map: dict[str, Any] | None
-    com: tuple[float, float] | None
-    wall_ns: int
-    drag_distance_m: float | None = None
-    after: Capture | None = None  # the capture of the state this action led to
-
-    def info(self) -> dict[str, Any]:
-        extra = {k: jsonable(v) for k, v in self.action.info.items()
-                 if k not in ("wrinkle_map", "mask") and _is_small(v)}
-        return asdict(self.record) | {
-            "decided_on_frame": self.decided_on.index, "decided_on_stamp": self.decided_on.stamp,
-            "com": list(self.com) if self.com is not None else None,
-            "drag_distance_m": self.drag_distance_m, "info": extra,
-        }
-
-
-class Sink(Protocol):
-    def start(self, meta: dict[str, Any], config: dict[str, Any] | None) -> None: ...
-
-    def capture(self, c: Capture) -> None: ...
-
-    def decision(self, d: Decision) -> None: ...
-
-    def step_end(self, step: int, c: Capture) -> None: ...
-
-    def close(self, result: dict[str, Any] | None, error: str | None, stats: dict[str, Any]) -> None: ...
 
 
 class Recorder:
@@ -239,9 +168,9 @@ class Recorder:
         joints = arm.joint_state()
         if joints is not None:
             c.joint_names, c.joint_positions, c.skeleton = list(joints.names), joints.positions, joints.skeleton
-        if self.config.mesh:
-            truth = cell.ground_truth()
-            if truth and "vertices" in truth and "faces" in truth:
+        if self.config.mesh and cell.truth is not None:
+            truth = cell.truth.ground_truth()
+            if "vertices" in truth and "faces" in truth:
                 c.mesh_vertices = np.asarray(truth["vertices"], np.float32)
                 c.mesh_faces = np.asarray(truth["faces"], np.uint32).reshape(-1, 3)
 
@@ -307,30 +236,4 @@ def wrinkle_map_dict(wm: Any) -> dict[str, Any]:
     }
 
 
-def _is_small(v: Any) -> bool:
-    if isinstance(v, (str, int, float, bool)) or v is None:
-        return True
-    if isinstance(v, (tuple, list)):
-        return len(v) <= 16 and all(isinstance(x, (int, float, str, bool, type(None)))
-                                    or (isinstance(x, (tuple, list)) and len(x) <= 4) for x in v)
-    if isinstance(v, np.ndarray):
-        return v.size <= 16
-    return isinstance(v, np.generic)
-
-
-def jsonable(v: Any) -> Any:
-    """`v` as JSON can write it: numpy arrays and scalars as lists and numbers, tuples as lists,
-    what JSON has no form for as its text (also `json.dumps`' `default` for the MCAP sink)."""
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, np.generic):
-        return v.item()
-    if isinstance(v, (tuple, list)):
-        return [jsonable(x) for x in v]
-    if v is None or isinstance(v, (str, int, float, bool, dict)):
-        return v
-    return str(v)
-
-
-__all__ = ["Capture", "Decision", "Observers", "Recorder", "Overlays", "decode_jpeg", "encode_jpeg",
-           "wrinkle_map_dict"]
+__all__ = ["Observers", "Recorder", "Overlays", "decode_jpeg", "encode_jpeg", "wrinkle_map_dict"]

@@ -34,7 +34,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 import yaml
 
-from flatten.record.recorder import Capture, Decision
+from flatten.record.events import Capture, Decision
 
 ARROW_LENGTH_PX = 90.0
 

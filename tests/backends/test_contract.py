@@ -9,34 +9,29 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from backends.registry import make_workcell
+from flatten.backends import make_workcell
 from flatten.config import compose_trial
 from flatten.env import FlattenEnv
 from flatten.hal import Frame, JointState, Workcell
 from flatten.perception.segmentation import SegmentParams
-from flatten.procedure import ProtocolParams
-from flatten.record.testing import SyntheticWorkcell
+from flatten.trial import ProtocolParams
 
 WORKCELLS = ["synthetic", pytest.param("sapien", marks=pytest.mark.slow), pytest.param("pybullet", marks=pytest.mark.slow)]
 
 
 @pytest.fixture(scope="module", params=WORKCELLS)
 def cell(request):
-    if request.param == "synthetic":
-        with SyntheticWorkcell(gain=0.6) as workcell:
-            yield workcell
-        return
     # operator=none: the flat towel, so that a reset costs a lay-flat and two captures; PyBullet's
     # on a 15 x 15 grid (the contract is the workcell's, not the grid's; a quarter of the solver's cost a step)
     coarse = ["backend.solver.resolution=15"] if request.param == "pybullet" else []
     _, spec = compose_trial([f"backend={request.param}", "operator=none", "protocol=quick", *coarse])
-    with make_workcell(spec.backend, spec.backend_settings, spec.operator) as workcell:
+    with make_workcell(spec.backend, spec.backend_config, spec.operator) as workcell:
         yield workcell
 
 
 def keeps_the_frame_contract(cell: Workcell) -> None:
     """observe(): a frame of the declared size, and the paper's chain for its pose."""
-    cell.make_flat()
+    cell.operator_steps.make_flat()
     frame = cell.observe()
     width, height = cell.camera.image_size()
     assert isinstance(frame, Frame) and frame.rgb.shape == (height, width, 3) and frame.rgb.dtype == np.uint8

@@ -40,8 +40,8 @@ from backends.real.drivers import (
 )
 from backends.real.safety import SafetyError
 from backends.real.workcell import NO_CALIBRATION, RealWorkcell
-from backends.registry import check_backend_config, make_workcell
 from flatten import hal, synthetic
+from flatten.backends import backend_config, make_workcell
 from flatten.config import CONF_DIR, TrialSpec
 from flatten.errors import UsageError
 from flatten.operators import CrumpleStyle
@@ -376,7 +376,7 @@ def test_rehearsal_frames_show_the_board_where_it_lies_and_come_after_the_captur
 
 def test_config_refuses_what_leaves_the_envelope(recording):
     values = TrialSpec.from_config(compose_config(*real_overrides("127.0.0.1", recording))).backend_config
-    check_backend_config("real", values)
+    backend_config("real", values)
     cases = [
         ("press", "press_force", 50.0, "backend.press.press_force=50.0 exceeds backend.safety.max_press_force"),
         ("press", "drag_speed", 0.5, "backend.press.drag_speed=0.5 exceeds backend.safety.max_speed"),
@@ -394,7 +394,7 @@ def test_config_refuses_what_leaves_the_envelope(recording):
         if key in ("width", "rehearsal_latency_s"):
             bad = {**bad, "camera": {**bad["camera"], "playback": None, "rehearsal": True}}
         with pytest.raises(UsageError, match=None) as err:
-            check_backend_config("real", bad)
+            backend_config("real", bad)
         assert message in str(err.value) and "\n" not in str(err.value), str(err.value)
 
 
@@ -723,8 +723,8 @@ def test_a_rehearsal_calibrates_through_the_real_drivers_and_presses_where_it_sa
     mounting it measures is the rehearsal's, and the presses land where the pixels the
     method chose are on the table."""
     from backends.real.rehearsal import true_mounting
-    from flatten import calibrate
     from flatten.calibration import compare_to_truth, load_hand_eye
+    from flatten.cli import calibrate
     from flatten.geometry import pixel_to_base
 
     truth = true_mounting()
@@ -786,11 +786,11 @@ def test_a_rehearsal_calibrates_through_the_real_drivers_and_presses_where_it_sa
 def test_a_rehearsal_says_in_one_line_when_the_envelope_refuses_the_views(sim, tmp_path, monkeypatch):
     """Views tilted past backend.safety.max_tilt_deg are refused while planning: one line
     saying what to change, no view sent, nothing written (README: when a view is refused)."""
-    from flatten import calibrate
     from flatten.calibration import CalibrationError
+    from flatten.cli import calibrate
 
     cells = []
-    monkeypatch.setattr("backends.real.workcell.make_real_workcell",
+    monkeypatch.setattr("backends.real.workcell.RealWorkcell",  # what the real backend's SPEC builds
                         lambda config, operator: cells.append(RealWorkcell(config, operator)) or cells[-1])
     with pytest.raises(CalibrationError) as err:
         calibrate.main([*rehearsal_overrides(sim.host), "calibration.tilt_deg=[40,44]", f"out={tmp_path / 'cal'}"])
@@ -824,7 +824,7 @@ def test_the_real_workcell_keeps_the_workcell_contract(sim, hand_eye):
     from test_contract import keeps_the_arm_contract, keeps_the_frame_contract
 
     spec = TrialSpec.from_config(compose_config(*rehearsal_overrides(sim.host), f"calibration=file:{hand_eye}"))
-    with make_workcell("real", spec.backend_settings, spec.operator) as cell:
+    with make_workcell("real", spec.backend_config, spec.operator) as cell:
         assert spec.hand_eye is not None
         cell.tool_T_cam = spec.hand_eye
         keeps_the_frame_contract(cell)

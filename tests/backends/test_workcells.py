@@ -14,9 +14,10 @@ import numpy as np
 import pytest
 from conftest import REPO
 from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
 
 from backends.panda import robot_model
-from backends.registry import check_backend_config, make_workcell
+from flatten.backends import backend_config, make_workcell
 from flatten.cli.run import run_job
 from flatten.config import CONF_DIR, TrialSpec
 from flatten.errors import UsageError
@@ -30,7 +31,7 @@ from flatten.geometry import (
 from flatten.metrics import coverage, share_in_view
 from flatten.operators import CrumpleStyle, PickLiftDrop
 from flatten.perception.segmentation import SegmentParams, fit_cloth_colour, segment_cloth
-from flatten.policies import make_policy
+from flatten.policies.registry import make_policy
 from flatten.procedure import ProtocolParams, run_trial
 
 STYLE = CrumpleStyle(name="test", family="folds", picks=(1, 1))
@@ -244,8 +245,8 @@ def test_segmentation_matches_the_exact_mask(cell):
 
 
 def test_pybullet_config_errors_name_the_key():
-    values = TrialSpec.from_config(compose_config("pybullet")).backend_config
-    check_backend_config("pybullet", values)
+    values = {k: v for k, v in OmegaConf.to_container(compose_config("pybullet").backend).items() if k != "name"}
+    backend_config("pybullet", values)
     for change, message in [
         ({"solver": {"resolution": 0}}, "backend.solver.resolution must be >= 2"),
         ({"solver": {"nope": 1}}, "unknown key backend.solver.nope"),
@@ -261,7 +262,7 @@ def test_pybullet_config_errors_name_the_key():
         ({"crumple": {"dt": 0.01}}, "backend.crumple.dt is not used on pybullet"),
     ]:
         with pytest.raises(UsageError, match=message.replace(".", r"\.")) as err:
-            check_backend_config("pybullet", values | change)
+            backend_config("pybullet", values | change)
         assert "\n" not in str(err.value)
 
 

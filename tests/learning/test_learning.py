@@ -14,17 +14,21 @@ torch = pytest.importorskip("torch")
 
 from conftest import REPO  # noqa: E402
 
-from flatten import train  # noqa: E402
-from flatten.export import Episode, write_hdf5, write_lerobot  # noqa: E402
+from backends.synthetic.workcell import SyntheticWorkcell  # noqa: E402
+from flatten.cli import train  # noqa: E402
+from flatten.export.episodes import Episode  # noqa: E402
+from flatten.export.lerobot import write_lerobot  # noqa: E402
+from flatten.export.robomimic import write_hdf5  # noqa: E402
 from flatten.learning.data import load_samples  # noqa: E402
 from flatten.learning.model import NetConfig, RotatedFCN, cell_centre, rotate, rotate_points, to_tensors  # noqa: E402
 from flatten.learning.training import CLOTH_CELL, augment  # noqa: E402
 from flatten.perception import center_of_mass  # noqa: E402
 from flatten.perception.segmentation import SegmentParams, segment_cloth  # noqa: E402
-from flatten.policies import Observation, make_policy  # noqa: E402
-from flatten.procedure import ProtocolParams, run_trial  # noqa: E402
+from flatten.policies.base import Observation  # noqa: E402
+from flatten.policies.registry import make_policy  # noqa: E402
+from flatten.procedure import run_trial  # noqa: E402
 from flatten.record import RecordConfig, Recorder, decode_jpeg, read_mcap  # noqa: E402
-from flatten.record.testing import SyntheticWorkcell  # noqa: E402
+from flatten.trial import ProtocolParams  # noqa: E402
 
 TINY = ["size=16", "directions=4", "width=4", "batch=4", "eval_every=2", "save_every=2"]
 
@@ -270,7 +274,7 @@ def test_value_training_learns_the_change_of_r_it_is_told(tmp_path):
 def test_the_learned_policy_acts_on_an_image_and_skips_refused_points(trained):
     out, _ = trained
     cell = SyntheticWorkcell(size=240, seed=0)
-    cell.make_wrinkles(np.random.default_rng(0))
+    cell.operator_steps.make_wrinkles(np.random.default_rng(0))
     rgb = cell.observe().rgb
     mask = segment_cloth(rgb, SegmentParams())
     policy = make_policy("learned", checkpoint=str(out))
@@ -294,7 +298,7 @@ def test_the_learned_policy_drags_away_from_the_cloths_centre_unless_told_otherw
     inward drag is what it makes."""
     out, _ = trained
     cell = SyntheticWorkcell(size=240, seed=0)
-    cell.make_wrinkles(np.random.default_rng(0))
+    cell.operator_steps.make_wrinkles(np.random.default_rng(0))
     rgb = cell.observe().rgb
     mask = segment_cloth(rgb, SegmentParams())
     com = np.asarray(center_of_mass(mask))

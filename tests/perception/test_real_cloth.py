@@ -12,7 +12,8 @@ import yaml
 from conftest import REAL_CLOTH
 
 from flatten.perception.segmentation import segment_cloth
-from flatten.policies import Observation, make_policy
+from flatten.policies.base import Observation
+from flatten.policies.registry import make_policy
 
 pytestmark = [
     pytest.mark.realdata,

@@ -21,11 +21,12 @@ import numpy as np
 import pytest
 from conftest import REPO
 
+from backends.synthetic.workcell import SyntheticWorkcell
 from flatten.perception.segmentation import SegmentParams
-from flatten.policies import Observation, TrialStop, make_policy
+from flatten.policies.base import Observation, TrialStop
 from flatten.policies.human import HumanPolicy
+from flatten.policies.registry import make_policy
 from flatten.procedure import ProtocolParams, run_trial
-from flatten.record.testing import SyntheticWorkcell
 from flatten.synthetic import example_scene, render
 
 CHROMIUM = Path("/usr/bin/chromium")

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from flatten.geometry import rot_z
-from flatten.policies import make_policy
 from flatten.policies.oracle import flat_targets, plan_drags, uncovered
+from flatten.policies.registry import make_policy
 
 REPO = Path(__file__).resolve().parents[2]
 N, SIZE = 21, 0.35
@@ -80,7 +80,7 @@ def test_oracle_is_refused_on_a_real_cell(tmp_path):
                           capture_output=True, text=True, timeout=120, env={"PYTHONPATH": str(REPO), "PATH": ""})
     assert done.returncode == 2, done.stderr
     assert done.stderr.strip().splitlines() == [
-        "error: method=oracle needs a simulator's ground truth; use backend=pybullet or backend=sapien"]
+        "error: method=oracle needs a simulator's ground truth; use backend=pybullet or backend=sapien or backend=synthetic"]
     assert not any(tmp_path.iterdir())  # nothing written
 
 

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from flatten.perception import NoClothError
-from flatten.policies import Action, Observation, make_policy, policy_names
+from flatten.policies.base import Action, Observation
+from flatten.policies.registry import make_policy, policy_names
 from flatten.synthetic import SyntheticScene, Wrinkles, example_scene, render
 
 SQUARE = ((180, 160), (560, 170), (550, 560), (170, 550))

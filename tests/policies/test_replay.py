@@ -13,14 +13,15 @@ import pytest
 from conftest import REPO
 from hydra import compose, initialize_config_dir
 
-from flatten import export
+from backends.synthetic.workcell import SyntheticWorkcell
+from flatten.cli import export
 from flatten.cli.run import run_job
 from flatten.config import CONF_DIR
 from flatten.perception.segmentation import SegmentParams
-from flatten.policies import Observation, TrialStop, make_policy
+from flatten.policies.base import Observation, TrialStop
+from flatten.policies.registry import make_policy
 from flatten.procedure import ProtocolParams, run_trial
 from flatten.record import RecordConfig, Recorder
-from flatten.record.testing import SyntheticWorkcell
 
 PROTOCOL = ProtocolParams(max_steps=4, flat_threshold=0.999)
 RGB = np.zeros((240, 240, 3), np.uint8)

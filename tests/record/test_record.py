@@ -17,13 +17,13 @@ import pytest
 from conftest import REPO, synthetic_run
 from hydra import compose, initialize_config_dir
 
+from backends.synthetic.workcell import SyntheticWorkcell
 from flatten.config import CONF_DIR
 from flatten.perception.segmentation import SegmentParams
-from flatten.policies import make_policy
+from flatten.policies.registry import make_policy
 from flatten.procedure import ProtocolParams, run_trial
 from flatten.record import JsonDecoderFactory, RecordConfig, Recorder, decode_jpeg, read_mcap
 from flatten.record.rrd import rrd_column, rrd_rows
-from flatten.record.testing import SyntheticWorkcell
 
 FOXGLOVE = {
     "/camera/image": "foxglove.CompressedImage", "/camera/calibration": "foxglove.CameraCalibration",
@@ -177,10 +177,11 @@ def test_every_truncation_reads_up_to_a_finished_step(synthetic, tmp_path):
 
 KILLED_CHILD = textwrap.dedent("""
     import sys, time, numpy as np
-    from flatten.policies import PolicyBase, make_policy
+    from flatten.policies.base import PolicyBase
+    from flatten.policies.registry import make_policy
     from flatten.procedure import ProtocolParams, run_trial
     from flatten.record import RecordConfig, Recorder
-    from flatten.record.testing import SyntheticWorkcell
+    from backends.synthetic.workcell import SyntheticWorkcell
     from flatten.perception.segmentation import SegmentParams
 
     class Stalls(PolicyBase):  # decides normally, then hangs in the middle of step 3
@@ -333,7 +334,7 @@ def test_each_decision_s_overlay_is_drawn_once_for_the_strip_and_the_recorder(tm
     drawn = []
     real = recorder.draw_overlay
     monkeypatch.setattr(recorder, "draw_overlay", lambda rgb, action: drawn.append(action) or real(rgb, action))
-    record = synthetic_run(tmp_path, monkeypatch, "record.mcap=true")
+    record = synthetic_run(tmp_path, "record.mcap=true")
     assert record["steps"] > 1 and len(drawn) == record["steps"]  # not twice a step
     assert (tmp_path / "steps.png").exists()
     assert len(read_mcap(tmp_path / "trial.mcap").topic("/overlay/image")) == record["steps"]
@@ -344,7 +345,7 @@ def test_the_step_strip_labels_every_tile_on_a_dark_band_and_pads_its_last_row_w
     (white text on it), and the tiles missing from the last row white, not black."""
     import cv2
 
-    record = synthetic_run(tmp_path, monkeypatch)
+    record = synthetic_run(tmp_path)
     strip = cv2.imread(str(tmp_path / "steps.png"))
     tiles = 2 + record["steps"]  # flat, wrinkled, one a decision
     rows, per_row, tile = -(-tiles // 6), 6, 240

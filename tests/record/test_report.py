@@ -12,7 +12,10 @@ import cv2
 import pytest
 from conftest import REPO
 
-from flatten.report import coverage_curves, label_difficulty, load_all, table, write_report
+from flatten.report.figures import coverage_curves
+from flatten.report.results import label_difficulty, load_all
+from flatten.report.table import table
+from flatten.report.write import write_report
 
 # method, operator, trial, steps, success, stop_reason, relative coverage per step (step 0 first)
 FIXTURE = [
@@ -119,7 +122,7 @@ def test_trials_pair_only_on_the_same_cloth(tmp_path):
             "backend": backend, "method": method, "operator": "gentle", "trial": 0, "seed": seed, "steps": 1,
             "success": True, "stop_reason": "flat", "relative_coverage": [0.9, 0.995], "complete": True}))
     trials, _ = load_all([tmp_path])
-    from flatten.report import paired_table
+    from flatten.report.stats import paired_table
 
     assert paired_table(trials) == []
 

@@ -1,4 +1,5 @@
-"""A workcell without a simulator, for the tests of recorders and exporters (and demos).
+"""A workcell without a simulator: a newcomer's first trial (`backend=synthetic`) and the
+tests' workcell (recorders, exporters, the procedure, the CLI).
 
 The camera renders `flatten.synthetic` images of a quadrilateral cloth that grows back
 towards its flat shape with every press-and-drag; the arm only remembers its pose; the
@@ -13,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from flatten.hal import Arm, Camera, DragResult, Frame, Intrinsics, Workcell
+from flatten.hal import Arm, Camera, DragResult, Frame, Intrinsics, OperatorSteps, SimulatorTruth, Workcell
 from flatten.synthetic import SyntheticScene, Wrinkles, render
 
 LOOK_DOWN = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # camera z down, image u along -y
@@ -85,21 +86,11 @@ class SyntheticArm(Arm):
         self.pose = self.observe.copy()
 
 
-class SyntheticWorkcell(Workcell):
-    """`gain`: how much of the missing coverage a press-and-drag gives back."""
+class SyntheticOperator(OperatorSteps):
+    """Lays the quadrilateral flat and shrinks it by a drawn share (step 3's wrinkles)."""
 
-    arm: SyntheticArm  # set in __init__ (no dataclass field: this class is no dataclass)
-
-    def __init__(self, size: int = 240, seed: int = 0, gain: float = 0.45, wrinkled_scale: float = 0.8,
-                 mesh: bool = True, mesh_n: int = 6) -> None:
-        self.seed = seed
-        self.state = SyntheticState(size=size, rng=np.random.default_rng(seed))
-        self.gain, self.wrinkled_scale, self.mesh, self.mesh_n = gain, wrinkled_scale, mesh, mesh_n
-        arm = SyntheticArm(on_drag=self.drag_done)
-        tool_T_cam = np.eye(4)
-        tool_T_cam[:3, 3] = (0.0, 0.05, 0.0)
-        super().__init__(camera=SyntheticCamera(self.state, arm, tool_T_cam), arm=arm, tool_T_cam=tool_T_cam,
-                         table_z=0.0, name="synthetic")
+    def __init__(self, state: SyntheticState, seed: int, wrinkled_scale: float) -> None:
+        self.state, self.seed, self.wrinkled_scale = state, seed, wrinkled_scale
 
     def make_flat(self) -> None:
         # a fresh start of the world, the camera's noise included: a trial depends only on the
@@ -111,26 +102,23 @@ class SyntheticWorkcell(Workcell):
         self.state.scale = self.wrinkled_scale * float(rng.uniform(0.95, 1.05))
         self.state.wrinkle = 0.3
 
-    def drag_done(self) -> None:
-        self.state.scale += self.gain * (1.0 - self.state.scale)
-        self.state.wrinkle *= 0.6
 
-    def observe(self) -> Frame:
-        self.arm.home()
-        return self.camera.capture()
+class SyntheticTruth(SimulatorTruth):
+    """The quadrilateral as a grid mesh on the table, seen by the camera from the observe pose."""
 
-    def ground_truth(self) -> dict[str, Any] | None:
-        if not self.mesh:
-            return None
-        cam = self.camera
+    def __init__(self, cell: SyntheticWorkcell, mesh_n: int) -> None:
+        self.cell, self.mesh_n = cell, mesh_n
+
+    def ground_truth(self) -> dict[str, Any]:
+        cell, n = self.cell, self.mesh_n
+        cam = cell.camera
         assert isinstance(cam, SyntheticCamera)
-        n = self.mesh_n
-        poly = self.state.polygon()
+        poly = cell.state.polygon()
         a, b = np.meshgrid(np.linspace(0, 1, n), np.linspace(0, 1, n))
         top = poly[0] + a[..., None] * (poly[1] - poly[0])
         bottom = poly[3] + a[..., None] * (poly[2] - poly[3])
         px = (top + b[..., None] * (bottom - top)).reshape(-1, 2)
-        base_T_cam = self.arm.observe @ self.tool_T_cam
+        base_T_cam = cell.arm.observe @ cell.tool_T_cam
         z = base_T_cam[2, 3]
         cam_pts = cam.intrinsics.deproject(px, z)
         vertices = cam_pts @ base_T_cam[:3, :3].T + base_T_cam[:3, 3]
@@ -141,6 +129,44 @@ class SyntheticWorkcell(Workcell):
                 faces += [(i, i + 1, i + n), (i + 1, i + n + 1, i + n)]
         return {"vertices": vertices, "faces": np.array(faces, np.int32)}
 
+    def cloth_coverage(self) -> float:
+        return float(self.cell.state.scale) ** 2
 
-def make_synthetic_workcell(**kwargs: Any) -> SyntheticWorkcell:
-    return SyntheticWorkcell(**kwargs)
+    def true_tool_T_cam(self) -> np.ndarray:
+        return self.cell.tool_T_cam.copy()
+
+
+class SyntheticWorkcell(Workcell):
+    """`gain`: how much of the missing coverage a press-and-drag gives back; `mesh`: whether
+    it offers a ground truth (the privileged methods need one)."""
+
+    arm: SyntheticArm  # set in __init__ (no dataclass field: this class is no dataclass)
+
+    def __init__(self, size: int = 240, seed: int = 0, gain: float = 0.45, wrinkled_scale: float = 0.8,
+                 mesh: bool = True, mesh_n: int = 6) -> None:
+        self.seed = seed
+        self.state = SyntheticState(size=size, rng=np.random.default_rng(seed))
+        self.gain = gain
+        arm = SyntheticArm(on_drag=self.drag_done)
+        tool_T_cam = np.eye(4)
+        tool_T_cam[:3, 3] = (0.0, 0.05, 0.0)
+        super().__init__(camera=SyntheticCamera(self.state, arm, tool_T_cam), arm=arm, tool_T_cam=tool_T_cam,
+                         table_z=0.0, name="synthetic")
+        self._operator = SyntheticOperator(self.state, seed, wrinkled_scale)
+        self._truth = SyntheticTruth(self, mesh_n) if mesh else None
+
+    @property
+    def operator_steps(self) -> SyntheticOperator:
+        return self._operator
+
+    @property
+    def truth(self) -> SyntheticTruth | None:
+        return self._truth
+
+    def drag_done(self) -> None:
+        self.state.scale += self.gain * (1.0 - self.state.scale)
+        self.state.wrinkle *= 0.6
+
+    def observe(self) -> Frame:
+        self.arm.home()
+        return self.camera.capture()
