@@ -208,7 +208,9 @@ class FlattenEnv(gymnasium.Env):
         truth = self.workcell.truth
         if truth is None:
             return
-        rec.cloth_relative_coverage.append(truth.cloth_coverage())
+        whole = truth.cloth_coverage()
+        if whole is not None:
+            rec.cloth_relative_coverage.append(whole)
         mesh = truth.ground_truth()
         if self._frame is not None and "vertices" in mesh and "faces" in mesh:
             frame = self._frame

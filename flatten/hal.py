@@ -193,22 +193,23 @@ class OperatorSteps(ABC):
 
 
 class SimulatorTruth(ABC):
-    """What only a simulator knows, for the privileged methods (the oracle), the recordings
-    and the checks; never what a method that decides from images reads."""
+    """What only a simulator knows (or a rehearsal that draws its camera's frames), for the
+    privileged methods (the oracle), the recordings and the checks; never what a method that
+    decides from images reads."""
 
     @abstractmethod
     def ground_truth(self) -> dict[str, Any]:
-        """Privileged state: e.g. the cloth mesh ("vertices", "faces")."""
+        """Privileged state: e.g. the cloth mesh ("vertices", "faces"); {} where there is none."""
 
-    @abstractmethod
-    def cloth_coverage(self) -> float:
+    def cloth_coverage(self) -> float | None:
         """The whole cloth's relative coverage (the mesh's area seen from above over its flat
         area), whatever the camera sees of it: it tells a cloth that slid out of view from one
-        that wrinkled."""
+        that wrinkled. None where no mesh is simulated."""
+        return None
 
-    @abstractmethod
-    def true_tool_T_cam(self) -> np.ndarray:
+    def true_tool_T_cam(self) -> np.ndarray | None:
         """The camera's true mounting (what a hand-eye calibration is checked against)."""
+        return None
 
 
 @dataclass

@@ -198,10 +198,10 @@ class RealConfig:
         if config.camera.playback is not None and not Path(config.camera.playback).is_file():
             raise UsageError(f"backend.camera.playback: no such recording {config.camera.playback!r}")
         if config.camera.rehearsal:
-            from .rehearsal import d435_intrinsics
+            from .d435 import d435_intrinsics
 
             try:
-                d435_intrinsics(config.camera)
+                d435_intrinsics(config.camera.width, config.camera.height)
             except ValueError as err:
                 raise UsageError(str(err)) from None
         check_within_envelope(config)

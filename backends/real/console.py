@@ -1,19 +1,24 @@
 """The cell console: the protocol's steps 1 and 3 on the real cell (lay the cloth flat, wrinkle
-it in the `operator=` style), as prompts in the terminal to the person at the cell.
-`backend.confirm=auto` answers them (unattended runs, recordings, tests)."""
+it in the `operator=` style), as prompts in the terminal to the person at the cell
+(`PersonAtTheCell`, the cell's `operator_steps`). `backend.confirm=auto` answers them
+(unattended runs, recordings, tests)."""
 
 from __future__ import annotations
 
 import math
 import sys
-from typing import TextIO
+from collections.abc import Callable
+from typing import TYPE_CHECKING, TextIO
 
 import numpy as np
 
-from flatten.hal import BackendError
+from flatten.hal import BackendError, OperatorSteps
 from flatten.operators import CrumpleStyle, PalmGesture, plan_wrinkles
 
 from .drivers import Interrupted
+
+if TYPE_CHECKING:
+    from .rehearsal import RehearsalCamera
 
 
 class CellConsole:
@@ -69,3 +74,28 @@ def wrinkle_instructions(style: CrumpleStyle, rng: np.random.Generator) -> str:
             lines.append(f"  {i}. grab it {_where(m.grasp)}; lift {100 * m.lift_m:.0f} cm, carry {_heading(m.carry_xy)}, "
                          "drop it")
     return "\n".join(lines)
+
+
+class PersonAtTheCell(OperatorSteps):
+    """Steps 1 and 3 as prompts to the person at the cell, each waiting for them
+    (backend.confirm=ask). In a dress rehearsal (`rehearsal`, its camera) the rehearsal's person
+    lays the towel too, in the middle of the true camera's view from the taught observe pose."""
+
+    def __init__(self, console: CellConsole, style: CrumpleStyle, check_calibrated: Callable[[], None],
+                 rehearsal: RehearsalCamera | None, observe_tool_pose: Callable[[], np.ndarray]) -> None:
+        self.console, self.style = console, style
+        self.check_calibrated = check_calibrated  # a cell without a hand-eye calibration refuses step 1
+        self.rehearsal, self.observe_tool_pose = rehearsal, observe_tool_pose
+
+    def make_flat(self) -> None:
+        self.check_calibrated()
+        self.console.confirm("Step 1: lay the cloth flat on the table, under the camera, inside the marked area.")
+        self._lay_towel(wrinkled=False, seed=0)
+
+    def make_wrinkles(self, rng: np.random.Generator) -> None:
+        self.console.confirm(wrinkle_instructions(self.style, rng))
+        self._lay_towel(wrinkled=True, seed=1)
+
+    def _lay_towel(self, wrinkled: bool, seed: int) -> None:
+        if self.rehearsal is not None:  # the rehearsal's person does it
+            self.rehearsal.lay_towel(self.rehearsal.view_centre(self.observe_tool_pose()), wrinkled, seed=seed)

@@ -22,6 +22,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -33,14 +34,9 @@ from flatten.hal import BackendError, Intrinsics
 
 from .camera import RealSenseCamera, import_realsense
 from .config import CameraConfig
+from .d435 import DEPTH_IN_COLOUR_M, d435_intrinsics
 from .rehearsal_scene import TableTexture, chessboard_texture, render_colour, render_depth, towel_texture
 
-# A D435's factory intrinsics per profile (fx, fy, ppx, ppy; colour reports no distortion).
-D435_COLOUR = {(1280, 720): (912.4, 911.9, 645.7, 367.2), (848, 480): (608.3, 607.9, 430.5, 244.8),
-               (640, 480): (608.3, 607.9, 325.1, 244.8)}
-D435_DEPTH = {(1280, 720): (642.9, 642.9, 641.2, 358.6), (848, 480): (428.6, 428.6, 424.1, 239.1),
-              (640, 480): (385.7, 385.7, 320.7, 239.1)}
-DEPTH_IN_COLOUR_M = (0.0147, 0.0001, 0.0003)  # the left imager seen from the colour camera
 DEPTH_UNITS_M = 0.001
 COLOUR_NOISE = 2.0  # 8-bit levels
 DEPTH_NOISE_M = 0.0006  # a D435's RMS at half a metre
@@ -59,18 +55,6 @@ def true_mounting() -> np.ndarray:
     error = pose(Rotation.from_rotvec(math.radians(MOUNTING_ERROR_DEG) * axis).as_matrix(),
                  np.asarray(MOUNTING_ERROR_MM) / 1000.0)
     return robot_model.tool_T_cam() @ error
-
-
-def d435_intrinsics(config: CameraConfig) -> tuple[Intrinsics, Intrinsics]:
-    """Colour and depth intrinsics of a D435 at config.width x height, or a one-line
-    ValueError naming the profiles the rehearsal knows."""
-    size = (config.width, config.height)
-    if size not in D435_COLOUR:
-        known = ", ".join(f"{w}x{h}" for w, h in D435_COLOUR)
-        raise ValueError(f"the rehearsal camera has the D435 profiles {known}; got backend.camera.width x height "
-                         f"{config.width}x{config.height}")
-    colour, depth = (Intrinsics(config.width, config.height, *table[size]) for table in (D435_COLOUR, D435_DEPTH))
-    return colour, depth
 
 
 def _rs_intrinsics(rs, intr: Intrinsics):
@@ -93,7 +77,7 @@ class RehearsalDevice:
     def __init__(self, config: CameraConfig, tool_pose: Callable[[], np.ndarray], table_z: float,
                  mounting: np.ndarray, latency_s: float, seed: int) -> None:
         rs = self.rs = import_realsense()
-        self.colour_intr, self.depth_intr = d435_intrinsics(config)
+        self.colour_intr, self.depth_intr = d435_intrinsics(config.width, config.height)
         self.tool_pose, self.table_z, self.mounting = tool_pose, table_z, mounting
         self.latency_s, self.period = latency_s, 1.0 / config.fps
         self.colour_T_depth = pose(None, DEPTH_IN_COLOUR_M)
@@ -203,6 +187,20 @@ class RehearsalDevice:
             self.thread.join(2.0)
 
 
+class RehearsalTruth(hal.SimulatorTruth):
+    """What a rehearsal knows because it draws the frames: the camera's true mounting. It
+    simulates no cloth mesh."""
+
+    def __init__(self, mounting: np.ndarray) -> None:
+        self.mounting = mounting
+
+    def ground_truth(self) -> dict[str, Any]:
+        return {}
+
+    def true_tool_T_cam(self) -> np.ndarray:
+        return self.mounting.copy()
+
+
 class RehearsalCamera(hal.Camera):
     """`RealSenseCamera` on the rehearsal's device. Its frames carry the true base_T_cam
     of their exposure, as a simulator's do (flatten.calibrate's chain error uses it; the
@@ -211,6 +209,7 @@ class RehearsalCamera(hal.Camera):
     def __init__(self, config: CameraConfig, tool_pose: Callable[[], np.ndarray], table_z: float,
                  latency_s: float, seed: int = 0) -> None:
         self.mounting = true_mounting()
+        self.truth = RehearsalTruth(self.mounting)
         try:
             self.device = RehearsalDevice(config, tool_pose, table_z, self.mounting, latency_s, seed)
         except ValueError as err:

@@ -3,7 +3,10 @@
 `calibration=file:PATH/hand_eye.yaml` is how this cell learns where its camera sits;
 with calibration=ground_truth the trial is refused unless backend.robot.tool_T_cam gives
 a nominal mounting. `health()` reports a lost connection, a refused command and Ctrl-C,
-so the procedure ends the trial with what it recorded; `trouble_kind` names which.
+so the procedure ends the trial with what it recorded; `trouble_kind` names which. The
+operator's steps are prompts to the person at the cell (`operator_steps`, console.py); a
+real cell has no simulator's truth (`truth` is None), but for the camera's true mounting in
+a dress rehearsal, which draws its frames (a calibration there is checked against it).
 """
 
 from __future__ import annotations
@@ -14,11 +17,11 @@ import numpy as np
 
 from backends.panda import robot_model
 from flatten.errors import UsageError
-from flatten.hal import BackendError, Frame, Workcell
+from flatten.hal import BackendError, Frame, SimulatorTruth, Workcell
 from flatten.operators import CrumpleStyle
 
 from .config import RealConfig
-from .console import CellConsole, wrinkle_instructions
+from .console import CellConsole, PersonAtTheCell
 
 NO_CALIBRATION = ("the real cell has no hand-eye calibration: pass calibration=file:DIR/hand_eye.yaml "
                   "(python -m flatten.calibrate backend=real) or set backend.robot.tool_T_cam to a nominal mounting")
@@ -73,6 +76,16 @@ class RealWorkcell(Workcell):
         if config.camera.playback is not None:
             arm.follow_refusal = ("a played-back recording (backend.camera.playback) does not move with the arm: "
                                   "the observe pose stays the taught one")
+        self._person = PersonAtTheCell(self.console, operator, self.check_calibrated, self.rehearsal,
+                                       arm.observe_tool_pose)
+
+    @property
+    def operator_steps(self) -> PersonAtTheCell:
+        return self._person
+
+    @property
+    def truth(self) -> SimulatorTruth | None:
+        return None if self.rehearsal is None else self.rehearsal.truth
 
     @property
     def trouble_kind(self) -> str:  # type: ignore[override]  # a ClassVar of Workcell; here it follows the trouble
@@ -80,25 +93,13 @@ class RealWorkcell(Workcell):
         trouble = self.arm.trouble
         return trouble.kind if trouble is not None else "hardware"
 
-    def _check_calibrated(self) -> None:
+    def check_calibrated(self) -> None:
         """A config mistake, not a trouble of the trial: a UsageError (no results.json)."""
         if not np.all(np.isfinite(self.tool_T_cam)):
             raise UsageError(NO_CALIBRATION)
 
-    # --- protocol steps ----------------------------------------------------------------
-    def make_flat(self) -> None:
-        self._check_calibrated()
-        self.console.confirm("Step 1: lay the cloth flat on the table, under the camera, inside the marked area.")
-        if self.rehearsal is not None:  # the rehearsal's person does it
-            self.rehearsal.lay_towel(self.rehearsal.view_centre(self.arm.observe_tool_pose()), False, seed=0)
-
-    def make_wrinkles(self, rng: np.random.Generator) -> None:
-        self.console.confirm(wrinkle_instructions(self.operator, rng))
-        if self.rehearsal is not None:
-            self.rehearsal.lay_towel(self.rehearsal.view_centre(self.arm.observe_tool_pose()), True, seed=1)
-
     def observe(self) -> Frame:
-        self._check_calibrated()
+        self.check_calibrated()
         if self.arm.trouble is not None:
             raise BackendError(f"{self.arm.trouble.kind}: {self.arm.trouble.message}")
         return super().observe()
@@ -114,10 +115,6 @@ class RealWorkcell(Workcell):
             centre = self.rehearsal.view_centre(self.arm.observe_tool_pose())
             self.rehearsal.lay_chessboard(board, centre + np.array([0.012, -0.008, 0.0]), np.radians(7.0))
 
-    def true_tool_T_cam(self) -> np.ndarray | None:
-        """The rehearsal's mounting; a real cell does not know it."""
-        return None if self.rehearsal is None else self.rehearsal.mounting
-
     def health(self) -> str | None:
         trouble = self.arm.trouble
         return None if trouble is None else trouble.message
@@ -127,7 +124,3 @@ class RealWorkcell(Workcell):
             self.arm.close()
         finally:
             self.camera.close()
-
-
-def make_real_workcell(config: RealConfig, operator: CrumpleStyle) -> RealWorkcell:
-    return RealWorkcell(config, operator)

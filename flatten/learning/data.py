@@ -28,6 +28,7 @@ NEEDED_ACTIONS = ("u", "v", "du", "dv")
 EPISODE_KEYS = ("source", "backend", "method", "operator", "trial")  # where an episode came from, as exported
 # which change of R a sample's reward is: the camera's, or the whole cloth's, which a simulator
 # knows (it does not fall when the cloth slides out of the view); the columns flatten.export writes
+# (flatten/dataset_columns.py)
 REWARDS = REWARD_COLUMNS
 
 

@@ -102,8 +102,8 @@ def test_params_validation_names_the_field():
         ClothParams(resolution=0)
     with pytest.raises(ValueError, match=r"ClothParams.mass_kg must be > 0"):
         ClothParams(mass_kg=-1.0)
-    with pytest.raises(ValueError, match=r"ClothParams.table_friction must be finite"):
-        ClothParams(table_friction=float("nan"))
+    with pytest.raises(ValueError, match=r"ClothParams.cloth_table_friction must be finite"):
+        ClothParams(cloth_table_friction=float("nan"))
     with pytest.raises(ValueError, match=r"ClothParams.iterations must be an int"):
         ClothParams(iterations=1.5)
     with pytest.raises(ValueError, match=r"ClothParams.thickness must be < the vertex spacing"):

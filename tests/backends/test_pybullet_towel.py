@@ -10,7 +10,6 @@ cloth on cloth 0.8, on the fingertip 1.1; the finger presses with 4 N.
 from __future__ import annotations
 
 import math
-import types
 import zlib
 
 import numpy as np
@@ -22,7 +21,7 @@ pytest.importorskip("pybullet")
 
 from backends.pybullet.cloth import BulletCloth  # noqa: E402
 from backends.pybullet.cloth_params import STATIC_GAIN_BY_DENSITY, BulletClothParams  # noqa: E402
-from backends.pybullet.workcell import PyBulletWorkcell  # noqa: E402
+from backends.pybullet.workcell import BulletOperatorSteps  # noqa: E402
 from flatten.cloth import ClothSpec, pressed_stack_motion  # noqa: E402
 from flatten.operators import (  # noqa: E402
     CrumpleMotion,
@@ -36,7 +35,7 @@ from flatten.operators import (  # noqa: E402
 SPEC = ClothSpec()
 WEIGHT = SPEC.weight_n  # 0.48 N
 TABLE_PULL = SPEC.friction_table * WEIGHT  # 0.125 N: the whole towel sliding on the table
-PRESS = 4.0  # N, the arm's press force (backends/sim/arm.py PressDragConfig)
+PRESS = 4.0  # N, the arm's press force (backends/sim/arm_config.py PressDragConfig)
 GRIP_HEADROOM = pressed_stack_motion(SPEC, layers=1, force_n=PRESS).headroom_n  # (1.1 - 0.26) x 4 = 3.4 N
 CENTRE = np.array([0.5, 0.0])
 
@@ -88,10 +87,10 @@ def stacked_nodes(cloth: BulletCloth) -> np.ndarray:
 def flip_corner(cloth: BulletCloth) -> None:
     """The operator flips the corner at the lowest x, y 14 cm towards the middle (a gesture
     family's flip: lift 4 cm, carry along the diagonal, lay down, settle)."""
-    cell = types.SimpleNamespace(config=types.SimpleNamespace(crumple=CrumpleMotion()), cloth=cloth,
-                                 operator=CrumpleStyle(name="flip"), table_z=cloth.table_z)
-    # a stand-in cell: all that the gesture reads
-    PyBulletWorkcell.pick_lift_drop(cell, PickLiftDrop((0.0, 0.0), 0.04, (0.1, 0.1)))  # type: ignore[arg-type]
+    # the operator's hands on the cloth alone (no arm: the gesture is the cloth's)
+    steps = BulletOperatorSteps(cloth, None, CrumpleStyle(name="flip"), CrumpleMotion(), cloth.health,  # type: ignore[arg-type]
+                                cloth.table_z)
+    steps.pick_lift_drop(PickLiftDrop((0.0, 0.0), 0.04, (0.1, 0.1)))
 
 
 def flipped_towel() -> BulletCloth:
@@ -294,13 +293,12 @@ def test_a_drag_on_a_heavily_wrinkled_towel_stays_healthy():
     # the wrinkling stream of trial 0 (flatten/config.py seeds, flatten/procedure.py spawns)
     trial_rng = np.random.default_rng(zlib.crc32(f"{style.name}:0".encode()))
     rng = np.random.default_rng(np.random.SeedSequence(int(trial_rng.integers(2**63))).spawn(2)[0])
-    cell = types.SimpleNamespace(config=types.SimpleNamespace(crumple=CrumpleMotion()), cloth=cloth, operator=style,
-                                 table_z=cloth.table_z)
+    steps = BulletOperatorSteps(cloth, None, style, CrumpleMotion(), cloth.health, cloth.table_z)  # type: ignore[arg-type]
     for move in plan_wrinkles(style, rng):
         if isinstance(move, PalmGesture):
             cloth.slide_palms(move, CrumpleMotion(), style.settle_s)
         else:
-            PyBulletWorkcell.pick_lift_drop(cell, move)
+            steps.pick_lift_drop(move)
         assert cloth.health() is None
     r_wrinkled = r_of(cloth)
     x = cloth.positions()

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from omegaconf import OmegaConf
 import yaml
 
 franky = pytest.importorskip("franky", reason="franky-control is not installed")
@@ -230,8 +231,8 @@ class CellSpy:
         self.cell: RealWorkcell | None = None
         self.on_make = on_make
 
-        def make(name, values, operator, cloth=None):
-            self.cell = make_workcell(name, values, operator, cloth)
+        def make(name, config, operator):
+            self.cell = make_workcell(name, config, operator)
             if self.on_make:
                 self.on_make(self.cell)
             return self.cell
@@ -375,7 +376,8 @@ def test_rehearsal_frames_show_the_board_where_it_lies_and_come_after_the_captur
 # --- config, operator prompts, reflexes (no simulator) --------------------------------------------
 
 def test_config_refuses_what_leaves_the_envelope(recording):
-    values = TrialSpec.from_config(compose_config(*real_overrides("127.0.0.1", recording))).backend_config
+    composed = OmegaConf.to_container(compose_config(*real_overrides("127.0.0.1", recording)).backend, resolve=True)
+    values = {k: v for k, v in composed.items() if k != "name"}
     backend_config("real", values)
     cases = [
         ("press", "press_force", 50.0, "backend.press.press_force=50.0 exceeds backend.safety.max_press_force"),

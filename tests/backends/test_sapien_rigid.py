@@ -16,7 +16,8 @@ import pytest
 
 from backends.panda import robot_model
 from backends.panda.kinematics import ArmModel, IKError
-from backends.sim.control import CartesianImpedanceController, ImpedanceGains
+from backends.sim.control import CartesianImpedanceController
+from backends.sim.gains import ImpedanceGains
 
 
 @pytest.fixture(scope="module")
@@ -152,7 +153,7 @@ def test_the_table_holds_any_towel_the_arm_can_still_touch(model):
     reaches with a vertical finger (IK from the ready pose, one of four yaws) must lie that far
     inside the cell's table, on both engines' shared scene, so that no towel hangs over an edge
     (Bullet's towel blows up there). Also prints the reach."""
-    from backends.sim.arm import PRESS_YAWS, look_down_pose
+    from backends.sim.arm_poses import PRESS_YAWS, look_down_pose
     from backends.sim_scene import SimSceneConfig
     from flatten.cloth import ClothSpec
 
@@ -430,7 +431,7 @@ def test_free_space_moves_are_kinematic_end_at_rest_on_the_pose_and_call_the_hoo
 
 
 def test_press_drag_contacts_bounds_force_and_moves_by_distance(cell):
-    from backends.sapien.arm import PressDragConfig
+    from backends.sim.arm_config import PressDragConfig
 
     scene, arm = cell
     arm.reset()

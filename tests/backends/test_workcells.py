@@ -61,7 +61,7 @@ def drawn_surface(cell) -> np.ndarray:
 
 
 def test_pixel_to_base_chain_within_3_mm(cell):
-    cell.make_flat()
+    cell.operator_steps.make_flat()
     frame = cell.observe()
     base_T_cam = cell.arm.tool_pose() @ cell.tool_T_cam  # the chain of the paper
     np.testing.assert_allclose(base_T_cam, frame.base_T_cam, atol=1e-6)
@@ -88,7 +88,7 @@ def test_the_arm_drags_a_flat_towel_outward_whole_and_the_ball_does_not_sink(cel
     dragged 8 cm outward by the arm, the patch under the finger and the whole towel move the
     full drag, it stays flat (coverage >= 0.98 of the flat one), and the ball presses the cloth,
     it does not sink through it."""
-    cell.make_flat()
+    cell.operator_steps.make_flat()
     cell.observe()
     d = 0.08
     x0 = cell.cloth.positions()
@@ -130,10 +130,10 @@ def test_a_press_on_a_folded_corner_moves_the_layers_together(cell):
     holds that layer at 0.26 x 4 N: both layers go with the finger and the fold stays (pressing
     and dragging from above cannot unfold it). Coverage comes back by less than a quarter of
     what the fold took, in the simulator's mesh and in the camera's image alike."""
-    cell.make_flat()
+    cell.operator_steps.make_flat()
     flat = top_area(cell)
     # The operator folds the corner nearest the robot's left over onto the cloth.
-    cell.pick_lift_drop(PickLiftDrop(grasp=(0.0, 0.0), lift_m=0.06, carry_xy=(0.12, 0.12)))
+    cell.operator_steps.pick_lift_drop(PickLiftDrop(grasp=(0.0, 0.0), lift_m=0.06, carry_xy=(0.12, 0.12)))
     folded = top_area(cell)
     assert cell.health() is None
     assert folded < 0.93 * flat
@@ -151,31 +151,32 @@ def test_a_press_on_a_folded_corner_moves_the_layers_together(cell):
 
 
 def test_a_blown_up_cloth_ends_the_trial_with_a_reason(cell):
-    cell.make_flat()
-    original = cell.make_wrinkles
+    cell.operator_steps.make_flat()
+    steps = cell.operator_steps
+    original = steps.make_wrinkles
 
     def explode(rng):
         x = cell.cloth.positions()
         x[5] = np.nan
         cell.cloth.set_positions(x)
 
-    cell.make_wrinkles = explode
+    steps.make_wrinkles = explode
     try:
         result = run_trial(cell, make_policy("random"), ProtocolParams(max_steps=2), SegmentParams(),
                            np.random.default_rng(0))
     finally:
-        cell.make_wrinkles = original
+        steps.make_wrinkles = original
     assert result.stop_reason.startswith("sim_unstable: ")
     assert "NaN" in result.stop_reason
     assert result.steps == 0 and not result.success
-    cell.make_flat()
+    cell.operator_steps.make_flat()
     assert cell.health() is None
     # a cloth flung far away is caught too
     x = cell.cloth.positions()
     x[7] += [3.0, 0.0, 0.0]
     cell.cloth.set_positions(x)
     assert re.fullmatch(r"cloth blew up: vertex 7 is 2\.[89]\d m from the cloth centre \(bound 1\.0 m\)", cell.health())
-    cell.make_flat()
+    cell.operator_steps.make_flat()
 
 
 def test_direction_to_base_matches_the_camera(cell):
@@ -192,7 +193,7 @@ def test_cloth_is_stepped_only_while_something_moves_it(cell):
     if cell.name == "sapien":
         from backends.sapien.workcell import FINGER_CLEARANCE, REST_SPEED
 
-        cell.make_flat()
+        cell.operator_steps.make_flat()
         cloth, r = cell.cloth, robot_model.BALL_RADIUS
         def stepped(ball: np.ndarray, v: np.ndarray | None = None) -> bool:
             before = cloth.sim_time
@@ -211,7 +212,7 @@ def test_cloth_is_stepped_only_while_something_moves_it(cell):
                 break
         assert cloth.resting(top + 0.01, REST_SPEED) and cell.health() is None  # it came to rest, then froze
         return
-    cell.make_flat()
+    cell.operator_steps.make_flat()
     cloth, dt = cell.cloth, cell.cloth.params.dt
     ball = np.array([0.45, 0.0, cell.table_z + robot_model.BALL_RADIUS + 0.0005])
     steps = cloth.steps
@@ -232,9 +233,9 @@ def test_cloth_is_stepped_only_while_something_moves_it(cell):
 def test_segmentation_matches_the_exact_mask(cell):
     if cell.name != "pybullet":
         pytest.skip("only PyBullet's ground truth has the exact mask (its segmentation buffer)")
-    cell.make_flat()
+    cell.operator_steps.make_flat()
     frame = cell.observe()
-    exact = cell.ground_truth()["mask"]
+    exact = cell.truth.ground_truth()["mask"]
     mask = segment_cloth(frame.rgb)
     iou = (mask & exact).sum() / (mask | exact).sum()
     print(f"flat cloth: segmentation IoU {iou:.4f}, coverage {coverage(mask):.3f}")
@@ -252,8 +253,8 @@ def test_pybullet_config_errors_name_the_key():
         ({"solver": {"nope": 1}}, "unknown key backend.solver.nope"),
         ({"solver": {"dt": 0.01}}, "backend.solver.dt must be <= 1/200 s"),
         ({"solver": {"friction": 0.5}}, "backend.solver.friction follows from the cloth: set cloth.friction_cloth"),
-        ({"solver": {"table_friction": 0.5}}, "backend.solver.table_friction follows from the cloth: "
-                                              "set cloth.friction_table"),
+        ({"solver": {"cloth_table_friction": 0.5}}, "backend.solver.cloth_table_friction follows from the cloth: "
+                                                    "set cloth.friction_table"),
         ({"cloth": {"friction": 0.5}}, "backend.cloth is gone"),
         ({"scene": {"nope": 1}}, "unknown key backend.scene.nope"),
         ({"press": {"nope": 1}}, "unknown key backend.press.nope"),
@@ -267,28 +268,28 @@ def test_pybullet_config_errors_name_the_key():
 
 
 def test_the_whole_cloths_coverage_counts_cloth_out_of_view(cell):
-    """Workcell.cloth_coverage is the mesh's top-down area over its flat area, whatever the
+    """SimulatorTruth.cloth_coverage is the mesh's top-down area over its flat area, whatever the
     camera sees: a flat cloth is 1 by both measures; slid so that about half of it leaves
     the 0.69 m view, the camera's R falls to about a half and the whole cloth's stays 1, and
     the camera's R over the share of the mesh in its view (metrics.share_in_view) is 1 again."""
-    cell.make_flat()
+    cell.operator_steps.make_flat()
     full = coverage(segment_cloth(cell.observe().rgb))
-    assert cell.cloth_coverage() == pytest.approx(1.0, abs=0.01)
+    assert cell.truth.cloth_coverage() == pytest.approx(1.0, abs=0.01)
     view = 2 * cell.arm.config.observe_height * np.tan(np.pi / 6)
     x = cell.cloth.positions()
     shift = view / 2 - x[:, 1].mean()  # the cloth's middle onto the view's edge
     cell.cloth.set_positions(x + [0.0, shift, 0.0])
     frame = cell.observe()
     seen = coverage(segment_cloth(frame.rgb)) / full
-    truth = cell.ground_truth()
+    truth = cell.truth.ground_truth()
     share = share_in_view(truth["vertices"], truth["faces"], frame.intrinsics, invert(frame.base_T_cam))
     print(f"{cell.name}: slid {shift:.3f} m, camera R {seen:.3f}, share in view {share:.3f}, "
-          f"R / share {seen / share:.3f}, whole cloth R {cell.cloth_coverage():.3f}")
+          f"R / share {seen / share:.3f}, whole cloth R {cell.truth.cloth_coverage():.3f}")
     assert 0.35 < seen < 0.65
-    assert cell.cloth_coverage() == pytest.approx(1.0, abs=0.01)
+    assert cell.truth.cloth_coverage() == pytest.approx(1.0, abs=0.01)
     # what the camera lost is what left its view: R / share is the flat cloth's 1
     assert seen / share == pytest.approx(1.0, abs=0.02)
-    cell.make_flat()
+    cell.operator_steps.make_flat()
 
 
 # PyBullet's trials on a 15 x 15 towel: the same path through the framework for a fraction of
@@ -482,7 +483,7 @@ def test_multirun_on_both_cores_with_joblib(tmp_path):
 
 
 def test_a_press_out_of_reach_or_off_the_table_is_refused_before_any_motion(cell):
-    cell.make_flat()
+    cell.operator_steps.make_flat()
     cell.observe()
     before = cell.arm.tool_pose()
     edge_y = cell.scene.config.table_y[1]
@@ -500,7 +501,7 @@ def test_home_comes_back_to_the_observe_pose_from_a_contorted_arm(cell):
     home() must still end at the observe pose, and say so in one line when it cannot."""
     from flatten.hal import BackendError
 
-    cell.make_flat()
+    cell.operator_steps.make_flat()
     arm = cell.arm
     contorted = arm.model.clip_q(np.array([1.29, -1.127, -0.708, -2.351, 2.051, 3.822, 0.198]), margin=0.05)
     arm.reset(contorted)
@@ -529,7 +530,7 @@ def test_the_observe_pose_moves_over_a_point_in_reach_and_refuses_one_out_of_it(
     configured view measures (the robot's base in view read as cloth: +10 %)."""
     from flatten.env import view_centre
 
-    cell.make_flat()
+    cell.operator_steps.make_flat()
     arm = cell.arm
     full = coverage(segment_cloth(cell.observe().rgb))
     try:
@@ -559,7 +560,7 @@ def test_a_view_that_takes_in_the_robots_base_counts_only_the_towel(cell):
     out: R within 0.5 % of 1, and the flat capture's own mask is unchanged by it."""
     import dataclasses
 
-    cell.make_flat()
+    cell.operator_steps.make_flat()
     arm = cell.arm
     flat = cell.observe()
     mask = segment_cloth(flat.rgb)

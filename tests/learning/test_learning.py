@@ -408,3 +408,32 @@ def test_bad_inputs_are_one_line(trained, discs, tmp_path):
     done = cli("flatten.run", "backend=sapien", "method=learned", f"method.params.checkpoint={tmp_path / 'missing'}")
     assert done.returncode == 2 and done.stderr.strip().splitlines() == [
         f"error: method.params.checkpoint: {tmp_path / 'missing'}: not found; give the out= directory of python -m flatten.train"]
+
+
+def test_one_run_builds_its_method_once_and_reads_the_checkpoint_once(trained, tmp_path, monkeypatch):
+    """`python -m flatten.run method=learned` checks the method's parameters before Hydra makes
+    a directory and again in the job, but builds the policy, and so reads its weights, once."""
+    import flatten.cli.run
+    import flatten.learning.checkpoint as checkpoint
+    from flatten.policies.learned import LearnedPolicy
+
+    out, _ = trained
+    counts = {"built": 0, "loaded": 0}
+    build, load = LearnedPolicy.__post_init__, checkpoint.load_network
+
+    def counted_build(self):
+        counts["built"] += 1
+        build(self)
+
+    def counted_load(path):
+        counts["loaded"] += 1
+        return load(path)
+
+    monkeypatch.setattr(LearnedPolicy, "__post_init__", counted_build)
+    monkeypatch.setattr(checkpoint, "load_network", counted_load)
+    monkeypatch.setattr(sys, "argv", ["flatten.run", "backend=synthetic", "method=learned",
+                                      f"method.params.checkpoint={out}", "protocol=quick", "record.rerun=false",
+                                      f"hydra.run.dir={tmp_path}"])
+    flatten.cli.run.main()
+    assert json.loads((tmp_path / "results.json").read_text())["method"] == "learned"
+    assert counts == {"built": 1, "loaded": 1}
