@@ -17,14 +17,14 @@ class SimSceneConfig:
     # bench with the robot mounted on it (base at the origin): in front of the base the arm
     # presses up to 0.75 m out in x and in |y| (an IK sweep at press height), and a towel it can
     # still touch lies within its diagonal (0.5 m) of such a press, so no towel reaches an edge
-    # (tests/backends/test_sapien_rigid.py checks it). With the old 0.8 m x 1 m table beside the
-    # robot, every sim_unstable trial of PyBullet's study had the towel at an edge: Bullet's
-    # cloth blows up where it hangs over one (tests/backends/test_pybullet_towel.py).
+    # (tests/backends/test_sapien_rigid.py checks it). A towel must not reach an edge: Bullet's
+    # cloth blows up where it hangs over one (tests/backends/test_pybullet_towel.py; on a smaller
+    # table every sim_unstable trial of a PyBullet study had the towel at an edge).
     table_top_z: float = 0.0
     table_x: tuple[float, float] = (-0.3, 1.3)
     table_y: tuple[float, float] = (-1.3, 1.3)
     table_rgb: tuple[float, float, float] = (0.74, 0.73, 0.70)  # pale, unsaturated grey
-    table_friction: float = 0.3  # ball on table (the cloth's friction lives in the cloth's own simulation)
+    finger_table_friction: float = 0.3  # the finger ball on the table (the cloth's frictions are its own simulation's)
     floor_z: float = -0.75
     floor_rgb: tuple[float, float, float] = (0.30, 0.29, 0.28)
     shadows: bool = True

@@ -10,7 +10,7 @@ defaults:
 
 trial: 0
 seed: null            # null: derived from the operator's name and the trial number
-strip: true           # write steps.png, the decision image of every step
+strip: true           # write steps.png: the image of every decision, with the R it was made at
 calibration: ground_truth   # or file:PATH/hand_eye.yaml from python -m flatten.calibrate
 resume: true          # in a sweep, skip a job whose results.json is complete for the same config
 verbose: true         # a line per stage on stderr (false: only the JSON line at the end)
@@ -22,6 +22,7 @@ record:               # recordings of every trial, beside results.json (flatten/
   jpeg_quality: 90    # of the camera and overlay images in both files
   depth: false        # also record the depth image (16-bit mm, ~1 MB per capture)
   mesh: true          # the cloth mesh, where the backend has it (simulation)
+  video: true         # trial.mp4: every capture in order, 2 a second, the decision drawn on those decided on
 
 hydra:
   run:
@@ -32,3 +33,6 @@ hydra:
     subdir: ${protocol.name}/${backend.name}/${method.name}/${operator.name}/trial_${trial}
   job:
     chdir: false
+  callbacks:
+    sweep_summary:    # at a sweep's end: its table on stdout and in summary.md / summary.csv (flatten/cli/sweep.py)
+      _target_: flatten.cli.sweep.SweepSummary

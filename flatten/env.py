@@ -44,6 +44,7 @@ import gymnasium
 import numpy as np
 from gymnasium import spaces
 
+from flatten import ENV_ID
 from flatten.geometry import depth_at, direction_to_base, invert, pixel_to_base
 from flatten.hal import BackendError, DragResult, Frame, Workcell
 from flatten.metrics import coverage, is_flat, relative_coverage, share_in_view
@@ -53,7 +54,6 @@ from flatten.policies.base import Action, Observation, Privileged
 from flatten.timing import RECORDING, SEGMENTATION_AND_POLICY, NoTimer, StageTimer
 from flatten.trial import NoObserver, ProtocolParams, StepRecord, TrialObserver, TrialResult
 
-ENV_ID = "flatten/Flatten-v0"
 FOLLOW_MOVES = 2  # (protocol.view follow) observe-pose moves at most, per capture
 
 
@@ -325,9 +325,5 @@ def new_record() -> TrialResult:
     """An episode's record before its first capture."""
     return TrialResult(full_coverage=0.0, initial_coverage=0.0, coverage=[], relative_coverage=[], steps=0,
                        success=False, stop_reason="", wall_time_s=0.0)
-
-
-if ENV_ID not in gymnasium.registry:  # (importing this module twice, e.g. by a test's reload)
-    gymnasium.register(id=ENV_ID, entry_point="flatten.env:make_env")
 
 __all__ = ["ENV_ID", "FlattenEnv", "action_from_array", "make_env", "new_record"]

@@ -25,8 +25,8 @@ def synthetic_run(out: Path, *overrides: str) -> dict:
     return run_job(cfg, out)
 
 
-# The longest tests, longest first (their durations in make test on 2 cores at 8185053; the
-# order is the schedule: a long test taken last keeps one worker running alone).
+# The longest tests, longest first (their durations in make test on 2 cores; the order is the
+# schedule: a long test taken last keeps one worker running alone).
 # make test's workers take tests in collection order (franky-sim's group first: xdist sorts
 # groups by size); collected first, these start first and the short tests fill in behind them.
 # None uses a module-scoped fixture, so moving them sets nothing up twice.

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 
 import gymnasium
 import numpy as np
@@ -13,7 +15,8 @@ from backends.synthetic.workcell import SyntheticWorkcell
 from flatten.env import ENV_ID, FlattenEnv, action_from_array
 from flatten.hal import DragResult
 from flatten.perception.segmentation import SegmentParams
-from flatten.procedure import ProtocolParams, run_trial
+from flatten.procedure import run_trial
+from flatten.trial import ProtocolParams
 
 
 def synthetic_env(**protocol) -> FlattenEnv:
@@ -124,9 +127,14 @@ def test_the_procedure_is_the_environments_loop():
     assert result.stop_reason == info["stop_reason"] and result.steps == info["steps"] == 4
 
 
-def test_registered_with_gymnasium():
+def test_importing_flatten_registers_the_environment():
+    """`import flatten` is enough for gymnasium.make (a fresh interpreter: nothing else imported)."""
+    code = ("import sys, gymnasium, flatten; print(gymnasium.registry['flatten/Flatten-v0'].entry_point, "
+            "'flatten.env' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["flatten.env:make_env", "False"]
     assert ENV_ID in gymnasium.registry
-    assert gymnasium.registry[ENV_ID].entry_point == "flatten.env:make_env"
 
 
 def test_a_bad_override_for_gymnasium_make_is_one_line():

@@ -8,8 +8,9 @@ import pytest
 from backends.synthetic.workcell import SyntheticWorkcell
 from flatten.perception.segmentation import SegmentParams
 from flatten.policies.registry import make_policy
-from flatten.procedure import ProtocolParams, run_trial
+from flatten.procedure import run_trial
 from flatten.report.results import LoadedTrial
+from flatten.trial import ProtocolParams
 
 
 def trial(cell: SyntheticWorkcell, **protocol) -> object:

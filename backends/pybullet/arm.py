@@ -1,4 +1,4 @@
-"""The simulated Panda + finger in PyBullet: the physics adapter of `backends.sim.arm.ImpedanceArm`
+"""The simulated Panda + finger in PyBullet: the physics adapter of `backends.sim.impedance_arm.ImpedanceArm`
 (the shared impedance control, motions and press_drag).
 
 Every physics step: read q, qdot from Bullet -> the controller's torque ->
@@ -8,18 +8,13 @@ motors are switched off once, in `BulletScene`). The contact with the table is B
 
 from __future__ import annotations
 
-from dataclasses import replace
-from typing import Any
-
 import numpy as np
 
-from backends.sim.arm import ArmConfig, ImpedanceArm, PressDragConfig
+from backends.sim.arm_config import ArmConfig, PressDragConfig
+from backends.sim.impedance_arm import ImpedanceArm
 
+from .config import PRESS_DEFAULTS
 from .scene import BulletScene
-
-# 4 mm/s: the creep once cost cloth time (the cloth is now frozen while the finger only moves
-# down, so 1 mm/s would cost arm steps only; kept so that the touch-down stays as it was).
-PRESS_DEFAULTS: dict[str, Any] = {"touch_speed": 0.004}
 
 
 class BulletArm(ImpedanceArm):
@@ -28,7 +23,7 @@ class BulletArm(ImpedanceArm):
     def __init__(self, workcell: BulletScene, config: ArmConfig | None = None,
                  press: PressDragConfig | None = None):
         super().__init__(workcell, list(workcell.joint_names), "Bullet", config,
-                         press or replace(PressDragConfig(), **PRESS_DEFAULTS))
+                         press or PressDragConfig(**PRESS_DEFAULTS))
 
     def q(self) -> np.ndarray:
         return self.workcell.q()

@@ -37,7 +37,7 @@ class Clock:
 
 
 def bench_render(cell: PyBulletWorkcell, frames: int = 5) -> dict[str, Any]:
-    cell.make_flat()
+    cell.operator_steps.make_flat()
     cell.observe()
     clock = Clock()
     for _ in range(frames):
@@ -49,7 +49,7 @@ def bench_render(cell: PyBulletWorkcell, frames: int = 5) -> dict[str, Any]:
 
 
 def bench_press_drag(cell: PyBulletWorkcell, distance: float = 0.08) -> dict[str, Any]:
-    cell.make_flat()
+    cell.operator_steps.make_flat()
     cell.observe()
     steps0 = cell.cloth.steps
     clock = Clock()
@@ -60,9 +60,8 @@ def bench_press_drag(cell: PyBulletWorkcell, distance: float = 0.08) -> dict[str
             "wall_s": round(wall, 2), "cpu_s": round(cpu, 2), "sim_s_per_wall_s": round(result.duration / wall, 3)}
 
 
-def bench_pybullet(values: dict[str, Any], seconds: float = 2.0) -> list[dict[str, Any]]:
+def bench_pybullet(config: PyBulletConfig, seconds: float = 2.0) -> list[dict[str, Any]]:
     """One dict per figure."""
-    config = PyBulletConfig.from_dict(values)
     res = config.cloth.resolution
     cloth_only = bench_cloth(seconds=seconds, params=config.cloth)
     rows = [{"part": "cloth", "resolution": res, "sim_s_per_wall_s": cloth_only["sim_seconds_per_wall_second"],

@@ -45,6 +45,7 @@ from backends.sim_scene import SimSceneConfig
 from flatten.cloth import ClothSpec, pressed_stack_motion
 from flatten.metrics import top_down_area
 from flatten.operators import CrumpleMotion, PalmGesture, grasped_vertices, palm_path
+from flatten.timing import CLOTH_STEPS, NoTimer, StageTimer
 
 from ._quiet import connect, p
 from .cloth_params import BulletClothParams, bullet_friction
@@ -80,14 +81,17 @@ class _StackFrictions:
 
 class BulletCloth:
     """The cloth world. `step(ball)` advances it one `dt` with the finger ball at `ball`
-    (centre, m) and velocity; `grab` / `release` are the operator's hands."""
+    (centre, m) and velocity; `grab` / `release` are the operator's hands. Its steps run
+    inside its `timer` stage CLOTH_STEPS."""
+
+    timer: StageTimer = NoTimer()  # the workcell's set_timer hands a bench's
 
     def __init__(self, params: BulletClothParams, center_xy=(0.5, 0.0), table_z: float = 0.0,
                  table_x=None, table_y=None, ball_radius: float = 0.0125) -> None:
         """table_x, table_y: the table top's extent (default: the cell's, SimSceneConfig)."""
         self.params = params
         # the coefficients of the pressed-stack rule (all of a ClothSpec it reads)
-        self._friction_spec = _StackFrictions(friction_table=params.table_friction, friction_cloth=params.friction,
+        self._friction_spec = _StackFrictions(friction_table=params.cloth_table_friction, friction_cloth=params.friction,
                                               friction_finger=params.finger_friction)
         self.center_xy = (float(center_xy[0]), float(center_xy[1]))
         self.table_z = float(table_z)
@@ -199,13 +203,14 @@ class BulletCloth:
              force: bool = False) -> bool:
         """Advance one dt with the finger ball at `ball` (centre) moving at `ball_velocity`;
         returns whether the cloth was stepped (it is skipped while at rest, unless `force`)."""
-        if ball is not None:
-            self._update_pinch(np.asarray(ball, float), np.zeros(3) if ball_velocity is None
-                               else np.asarray(ball_velocity, float))
-        if not (force or self.active):
-            return False
-        self._step_world()
-        return True
+        with self.timer.stage(CLOTH_STEPS):
+            if ball is not None:
+                self._update_pinch(np.asarray(ball, float), np.zeros(3) if ball_velocity is None
+                                   else np.asarray(ball_velocity, float))
+            if not (force or self.active):
+                return False
+            self._step_world()
+            return True
 
     def _update_pinch(self, ball: np.ndarray, velocity: np.ndarray) -> None:
         prm = self.params
@@ -333,11 +338,12 @@ class BulletCloth:
 
     def settle(self, seconds: float) -> None:
         """Step until the cloth is at rest (`rest_speed` for `rest_s`), `seconds` at most."""
-        self._settle_steps = max(0, math.ceil(seconds / self.params.dt - 1e-9))
-        self._rest_steps = 0
-        while self._settle_steps > 0:
-            self._step_world()
-        self._settle_steps = 0
+        with self.timer.stage(CLOTH_STEPS):
+            self._settle_steps = max(0, math.ceil(seconds / self.params.dt - 1e-9))
+            self._rest_steps = 0
+            while self._settle_steps > 0:
+                self._step_world()
+            self._settle_steps = 0
 
     # ------------------------------------------------------------------ state
     def positions(self) -> np.ndarray:

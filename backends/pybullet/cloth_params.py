@@ -18,7 +18,7 @@ __all__ = ["BulletClothParams", "PHYSICAL_FIELDS", "bullet_friction"]
 # cloth.* key that sets each (backend.solver refuses them).
 PHYSICAL_FIELDS = {
     "size_m": "size_m", "mass_kg": "areal_density_kg_m2", "thickness": "thickness_m",
-    "collision_margin": "thickness_m", "friction": "friction_cloth", "table_friction": "friction_table",
+    "collision_margin": "thickness_m", "friction": "friction_cloth", "cloth_table_friction": "friction_table",
     "finger_friction": "friction_finger",
     "spring_bending_stiffness": "bending_length_m", "spring_elastic_stiffness": "stretch_stiffness_n_per_m",
 }
@@ -36,7 +36,7 @@ MIN_CONTACT_MARGIN = 0.002  # m: Bullet's node-face contact needs a margin of th
 # grid (2.5 cm nodes) the scale holds where the grid resolves the flap: a corner carried 21 cm
 # stays at 1/64 and opens at 1/16; a corner carried 14 cm leaves a flap three nodes long on a
 # loop 4 cm high that falls either way whatever the bending (it opens at 1/16 to 1/1024 and at
-# 1/16384 and 1/65536, stays at 1/4096 and at 0): README "Where a trial's time goes".
+# 1/16384 and 1/65536, stays at 1/4096 and at 0): docs/towel.md, "PyBullet's towel".
 FOLD_BENDING_SCALE = 1.0 / 64.0
 # Bullet's cloth-table contact breaks away at this many times the friction it slides with, by
 # areal density (kg/m2): measured with gravity tilted under a flat 25 x 25 cloth of 0.35 m (1 s
@@ -47,10 +47,10 @@ STATIC_GAIN_BY_DENSITY = ((0.15, 3.20), (0.40, 2.82), (1.00, 2.45))
 
 def bullet_friction(params: BulletClothParams) -> tuple[float, float]:
     """Bullet's (frictionCoeff of the cloth, lateralFriction of the table) that make the cloth
-    slide on itself with `params.friction` and on the table with `params.table_friction`
+    slide on itself with `params.friction` and on the table with `params.cloth_table_friction`
     (see from_spec)."""
     k_df = math.sqrt(params.friction)
-    return k_df, params.table_friction / k_df
+    return k_df, params.cloth_table_friction / k_df
 
 
 @dataclass(frozen=True)
@@ -65,7 +65,7 @@ class BulletClothParams:
     spring_bending_stiffness: float = 3.230422944064847 / 64.0
     spring_damping_stiffness: float = 0.1
     friction: float = 0.8  # cloth on cloth, Coulomb (Bullet's frictionCoeff is its square root)
-    table_friction: float = 0.26  # cloth on table, what it slides with (Bullet breaks away at ~2.8x; see from_spec)
+    cloth_table_friction: float = 0.26  # cloth on table, what it slides with (Bullet breaks away at ~2.8x; see from_spec)
     collision_margin: float = 0.003
     use_face_contact: bool = True
     # Bullet's self-collision (CollideFF_DD) blows the towel up in heavy and folds_heavy wrinklings
@@ -96,7 +96,7 @@ class BulletClothParams:
             self, ints=("resolution",), bools=("use_face_contact", "use_self_collision"),
             positive=("size_m", "mass_kg", "spring_elastic_stiffness", "collision_margin", "thickness", "dt",
                       "pinch_gap", "pinch_radius", "blowup_distance", "sink_tolerance"),
-            non_negative=("spring_bending_stiffness", "spring_damping_stiffness", "friction", "table_friction",
+            non_negative=("spring_bending_stiffness", "spring_damping_stiffness", "friction", "cloth_table_friction",
                           "finger_friction", "settle_s", "pinch_layer", "rest_speed", "rest_s", "still_m"))
         if self.resolution < 2:
             fail("resolution", ">= 2")
@@ -149,7 +149,7 @@ class BulletClothParams:
         margin = max(spec.thickness_m, MIN_CONTACT_MARGIN)
         return cls(
             size_m=spec.size_m, mass_kg=spec.mass_kg, thickness=margin, collision_margin=margin,
-            friction=spec.friction_cloth, table_friction=spec.friction_table, finger_friction=spec.friction_finger,
+            friction=spec.friction_cloth, cloth_table_friction=spec.friction_table, finger_friction=spec.friction_finger,
             spring_bending_stiffness=FOLD_BENDING_SCALE * bending_spring_stiffness(spec, spacing),
             spring_elastic_stiffness=min(spec.stretch_stiffness_n_per_m, MAX_STABLE_ELASTIC),
             **solver,

@@ -22,7 +22,8 @@ from typing import Any, TypeVar
 import numpy as np
 
 from backends.panda import robot_model
-from flatten.hal import Camera, Frame, Intrinsics
+from backends.sim.camera import SimulatedCamera
+from flatten.hal import Frame, Intrinsics
 
 from ._quiet import connect, p
 from .config import SceneConfig
@@ -80,7 +81,7 @@ class BulletScene:
         self.ball_link = self.links["finger_rod"]  # the only colliding finger part
         self.tool_link = self.links[robot_model.TOOL_FRAME]
         self.camera_link = self.links[robot_model.CAMERA_FRAME]
-        c.changeDynamics(self.robot, self.ball_link, lateralFriction=cfg.table_friction)
+        c.changeDynamics(self.robot, self.ball_link, lateralFriction=cfg.finger_table_friction)
         # torque control: switch off the default velocity motors once
         c.setJointMotorControlArray(self.robot, self.joints, p.VELOCITY_CONTROL, forces=[0.0] * len(self.joints))
         self.set_q(cfg.q_init)
@@ -100,7 +101,7 @@ class BulletScene:
         vis = c.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=list(cfg.table_rgb) + [1.0],
                                   specularColor=[0.05, 0.05, 0.05])
         table = c.createMultiBody(0, col, vis, centre)
-        c.changeDynamics(table, -1, lateralFriction=cfg.table_friction)
+        c.changeDynamics(table, -1, lateralFriction=cfg.finger_table_friction)
         return table
 
     def _add_floor_and_pedestal(self) -> None:
@@ -279,18 +280,16 @@ class BulletScene:
             pass
 
 
-class BulletCamera(Camera):
+class BulletCamera(SimulatedCamera):
     """`flatten.hal.Camera` over the scene's eye-in-hand camera; `before_capture` (pushing
     the cloth into the visual proxy) runs before each render."""
 
     def __init__(self, scene: BulletScene, before_capture=None) -> None:
+        super().__init__(before_capture)
         self.scene = scene
-        self.before_capture = before_capture
         self.last_segmentation: np.ndarray | None = None
 
-    def capture(self) -> Frame:
-        if self.before_capture is not None:
-            self.before_capture()
+    def render(self) -> Frame:
         frame, self.last_segmentation = self.scene.capture()
         return frame
 

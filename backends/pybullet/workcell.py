@@ -12,18 +12,16 @@ shading in the TinyRenderer).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from backends.panda import robot_model
-from backends.sim.arm import (
-    ArmConfig,
-    PressDragConfig,
-    SimulatedWorkcell,
-    tuples,
-)
+from backends.sim.impedance_arm import ImpedanceArm
+from backends.sim.workcell import SimulatedOperatorSteps, SimulatedTruth, SimulatedWorkcell
 from flatten.operators import (
+    CrumpleMotion,
     CrumpleStyle,
     PalmGesture,
     PickLiftDrop,
@@ -41,15 +39,15 @@ if TYPE_CHECKING:
 class PyBulletWorkcell(SimulatedWorkcell):
     camera: BulletCamera  # set in __init__ (the engine is imported there, not with this module)
 
-    def __init__(self, config: PyBulletConfig, operator: CrumpleStyle) -> None:
-        from .arm import PRESS_DEFAULTS, BulletArm
-        from .scene import BulletCamera, BulletScene, SceneConfig
+    def __init__(self, config: PyBulletConfig, style: CrumpleStyle) -> None:
+        from .arm import BulletArm
+        from .scene import BulletCamera, BulletScene
 
         self.config = config
-        self.operator = operator
-        self.scene = scene = BulletScene(SceneConfig(**tuples(config.scene)))
+        self.style = style
+        self.scene = scene = BulletScene(config.scene)
         try:
-            arm = BulletArm(scene, ArmConfig(**tuples(config.arm)), PressDragConfig(**(PRESS_DEFAULTS | config.press)))
+            arm = BulletArm(scene, config.arm, config.press)
             arm.reset()
             sc = scene.config
             self.cloth = BulletCloth(config.cloth, center_xy=config.cloth_center_xy, table_z=scene.table_top_z,
@@ -59,8 +57,12 @@ class PyBulletWorkcell(SimulatedWorkcell):
             raise
         arm.add_step_hook(self._step_cloth, every=config.cloth_every)
         camera = BulletCamera(scene, before_capture=self._draw_cloth)
-        self._cloth_body: int | None = None
+        # the body id of the cloth's visual proxy, once drawn (the segmentation buffer's label)
+        self.cloth_body: int | None = None
         self._calibrating = False
+        self._operator_steps = BulletOperatorSteps(self.cloth, arm, style, config.crumple, self.health,
+                                                   scene.table_top_z)
+        self._truth = BulletTruth(self.cloth, camera, lambda: self.cloth_body)
         super().__init__(camera=camera, arm=arm, tool_T_cam=robot_model.tool_T_cam(),
                          table_z=scene.table_top_z, name="pybullet")
 
@@ -76,14 +78,45 @@ class PyBulletWorkcell(SimulatedWorkcell):
         if not np.isfinite(x).all():  # a broken cloth: draw what is left (health() reports it)
             x = np.nan_to_num(x, nan=0.0, posinf=0.0, neginf=0.0)
         x[:, 2] += self.config.visual_lift_m
-        self._cloth_body = self.scene.set_cloth_mesh(x, self.cloth.faces(), self.config.cloth_rgb)
+        self.cloth_body = self.scene.set_cloth_mesh(x, self.cloth.faces(), self.config.cloth_rgb)
 
-    # --- protocol steps --------------------------------------------------------------
+    def show_chessboard(self, board) -> np.ndarray:
+        """Takes the cloth out of view and lays the board flat, face up, under the observe
+        pose (board x along base x, z down). The cloth is neither drawn nor stepped while
+        calibrating."""
+        from flatten.geometry import pose, rot_x
+
+        self._calibrating = True
+        self.scene.remove_cloth_mesh()
+        self.cloth_body = None
+        centre = np.array([*self.config.cloth_center_xy, self.table_z + 0.001])
+        base_T_board = pose(rot_x(np.pi), centre - rot_x(np.pi) @ board.center())
+        self.scene.add_chessboard(board, base_T_board)
+        return base_T_board
+
+    def cloth_fault(self) -> str | None:
+        return None if self._calibrating else self.cloth.health()
+
+    def close(self) -> None:
+        self.cloth.close()
+        self.scene.close()
+
+
+class BulletOperatorSteps(SimulatedOperatorSteps):
+    """The simulated operator's hands on Bullet's cloth, which lies on the table at `table_z`."""
+
+    cloth: BulletCloth
+
+    def __init__(self, cloth: BulletCloth, arm: ImpedanceArm, style: CrumpleStyle, motion: CrumpleMotion,
+                 health: Callable[[], str | None], table_z: float) -> None:
+        super().__init__(cloth, arm, style, motion, health)
+        self.table_z = table_z
+
     def pick_lift_drop(self, move: PickLiftDrop) -> None:
         """Grab the patch at `move.grasp`, lift, carry, lower, release, settle (cloth only;
         the arm waits at the observe pose, as the operator's hands do the work). The held
         nodes move as one anchor at their mean."""
-        m, cloth = self.config.crumple, self.cloth
+        m, cloth = self.motion, self.cloth
         x = cloth.positions()
         ids = grasped_vertices(x, cloth.grid_shape[0], move, m.grasp_radius_m)
         start = x[ids].mean(axis=0)
@@ -98,44 +131,32 @@ class PyBulletWorkcell(SimulatedWorkcell):
                 return
         cloth.grab(ids, position, np.zeros(3))
         cloth.release()
-        cloth.settle(self.operator.settle_s)
+        cloth.settle(self.style.settle_s)
 
     def slide_palms(self, gesture: PalmGesture) -> None:
         """Each palm's patch is held on the table as it lay and slid (and turned) along the
         gesture; the rest of the cloth follows by its own physics; release, settle (cloth only;
         the arm waits at the observe pose). See BulletCloth.slide_palms."""
-        self.cloth.slide_palms(gesture, self.config.crumple, self.operator.settle_s)
+        self.cloth.slide_palms(gesture, self.motion, self.style.settle_s)
 
-    def show_chessboard(self, board) -> np.ndarray:
-        """Takes the cloth out of view and lays the board flat, face up, under the observe
-        pose (board x along base x, z down). The cloth is neither drawn nor stepped while
-        calibrating."""
-        from flatten.geometry import pose, rot_x
 
-        self._calibrating = True
-        self.scene.remove_cloth_mesh()
-        self._cloth_body = None
-        centre = np.array([*self.config.cloth_center_xy, self.table_z + 0.001])
-        base_T_board = pose(rot_x(np.pi), centre - rot_x(np.pi) @ board.center())
-        self.scene.add_chessboard(board, base_T_board)
-        return base_T_board
+class BulletTruth(SimulatedTruth):
+    """Bullet's cloth mesh and, after a capture, the exact cloth mask of that image from the
+    `camera`'s segmentation buffer, where the proxy labelled `cloth_body()` was drawn."""
 
-    def health(self) -> str | None:
-        return None if self._calibrating else self.cloth.health()
+    cloth: BulletCloth
+
+    def __init__(self, cloth: BulletCloth, camera: BulletCamera, cloth_body: Callable[[], int | None]) -> None:
+        super().__init__(cloth)
+        self.camera = camera
+        self.cloth_body = cloth_body
 
     def ground_truth(self) -> dict[str, Any]:
         """The cloth mesh (base frame) and, after a capture, the exact cloth mask of that
         image from the segmentation buffer."""
         seg = self.camera.last_segmentation
+        body = self.cloth_body()
         return {"vertices": self.cloth.positions(), "faces": self.cloth.faces().copy(),
                 "rest_vertices": self.cloth.rest_positions(),
-                "segmentation_id": self._cloth_body,
-                "mask": None if seg is None or self._cloth_body is None else seg == self._cloth_body}
-
-    def close(self) -> None:
-        self.cloth.close()
-        self.scene.close()
-
-
-def make_pybullet_workcell(config: PyBulletConfig, operator: CrumpleStyle) -> PyBulletWorkcell:
-    return PyBulletWorkcell(config, operator)
+                "segmentation_id": body,
+                "mask": None if seg is None or body is None else seg == body}

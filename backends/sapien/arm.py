@@ -1,4 +1,4 @@
-"""The simulated Panda + finger in SAPIEN: the physics adapter of `backends.sim.arm.ImpedanceArm`
+"""The simulated Panda + finger in SAPIEN: the physics adapter of `backends.sim.impedance_arm.ImpedanceArm`
 (the shared impedance control, motions and press_drag).
 
 Every physics step: read q, qdot from PhysX -> the controller's torque -> `set_qf` ->
@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from backends.sim.arm import ArmConfig, ImpedanceArm, PressDragConfig
+from backends.sim.arm_config import ArmConfig, PressDragConfig
+from backends.sim.impedance_arm import ImpedanceArm
 
 from .scene import SapienWorkcellScene
 

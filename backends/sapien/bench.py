@@ -15,14 +15,13 @@ from .config import SapienConfig
 from .workcell import SapienWorkcell
 
 
-def bench_sapien(values: dict[str, Any], seconds: float = 2.0) -> list[dict[str, Any]]:
-    config = SapienConfig.from_dict(values)
+def bench_sapien(config: SapienConfig, seconds: float = 2.0) -> list[dict[str, Any]]:
     cloth_only = bench_cloth(seconds=seconds, resolution=config.cloth.resolution, device=config.device)
     rows = [{"part": "cloth", "resolution": config.cloth.resolution,
              "sim_s_per_wall_s": round(cloth_only["sim_seconds_per_wall_second"], 3),
              "wall_s_per_sim_s": round(cloth_only["wall_per_sim_second"], 3)}]
     with SapienWorkcell(config, CrumpleStyle(name="bench")) as cell:
-        cell.make_flat()
+        cell.operator_steps.make_flat()
         cell.camera.capture()  # the first frame (its pipelines built), outside the timing
         dt, frames = 1.0 / 30.0, max(1, round(seconds * 30))
         t0 = time.perf_counter()

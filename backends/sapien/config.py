@@ -1,14 +1,15 @@
 """Everything the SAPIEN workcell can be told, checked without starting SAPIEN or Warp:
 `SapienConfig` (conf/backend/sapien.yaml) with its scene (`SceneConfig`), the arm and the press
-(backends/sim/arm.py's ArmConfig and PressDragConfig) and the Warp cloth's own settings
+(backends/sim/arm_config.py's ArmConfig and PressDragConfig) and the Warp cloth's own settings
 (backends/warp_cloth/params.py ClothParams, derived from the physical cloth=...)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
-from backends.sim.arm import ArmConfig, PressDragConfig, check_override_keys, simulated_config_from
+from backends.sim.arm_config import ArmConfig, PressDragConfig
+from backends.sim.config_parsing import config_section, simulated_config_from
 from backends.sim_scene import SimSceneConfig
 from backends.warp_cloth.params import PHYSICAL_FIELDS, ClothParams
 from flatten.cloth import ClothSpec
@@ -40,16 +41,19 @@ class SapienConfig:
     cloth_every: int = 10  # physics steps (1/500 s) per cloth step
     cloth: ClothParams = field(default_factory=ClothParams)  # from cloth=... and backend.solver
     crumple: CrumpleMotion = field(default_factory=CrumpleMotion)
-    scene: dict[str, Any] = field(default_factory=dict)  # SceneConfig overrides
-    arm: dict[str, Any] = field(default_factory=dict)  # ArmConfig overrides
-    press: dict[str, Any] = field(default_factory=dict)  # PressDragConfig overrides
+    scene: SceneConfig = field(default_factory=SceneConfig)  # backend.scene
+    arm: ArmConfig = field(default_factory=ArmConfig)  # backend.arm
+    press: PressDragConfig = field(default_factory=PressDragConfig)  # backend.press
 
     @classmethod
     def from_dict(cls, values: dict[str, Any], cloth: ClothSpec | None = None) -> SapienConfig:
+        values = dict(values)
+        sections = {key: values.pop(key, None) for key in ("scene", "arm", "press")}
         config = simulated_config_from(cls, values, cloth, ClothParams, PHYSICAL_FIELDS)
         if config.device not in ("cpu", "cuda", "auto") and not config.device.startswith("cuda:"):
             raise UsageError(f"backend.device must be cpu, cuda or auto, got {config.device!r}")
         if config.cloth_every < 1:
             raise UsageError(f"backend.cloth_every must be >= 1, got {config.cloth_every}")
-        check_override_keys(config, {"scene": SceneConfig, "arm": ArmConfig, "press": PressDragConfig})
-        return config
+        return replace(config, scene=config_section(SceneConfig, "scene", sections["scene"]),
+                       arm=config_section(ArmConfig, "arm", sections["arm"]),
+                       press=config_section(PressDragConfig, "press", sections["press"]))

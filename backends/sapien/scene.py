@@ -35,7 +35,8 @@ import sapien  # noqa: E402
 import sapien.render  # noqa: E402
 
 from backends.panda import robot_model  # noqa: E402
-from flatten.hal import Camera, Frame, Intrinsics  # noqa: E402
+from backends.sim.camera import SimulatedCamera  # noqa: E402
+from flatten.hal import Frame, Intrinsics  # noqa: E402
 
 from .brdf_lut import split_sum_brdf_lut  # noqa: E402
 from .config import SceneConfig  # noqa: E402
@@ -139,7 +140,7 @@ class SapienWorkcellScene:
         self.time = 0.0
 
         self.table_material = scene.create_physical_material(
-            cfg.table_friction, cfg.table_friction, 0.0)
+            cfg.finger_table_friction, cfg.finger_table_friction, 0.0)
         scene.add_ground(cfg.floor_z, render_material=_material(cfg.floor_rgb),
                          render_half_size=[4, 4])
         self.table = self._add_table()
@@ -337,17 +338,15 @@ class SapienWorkcellScene:
         self._markers.clear()
 
 
-class SapienCamera(Camera):
+class SapienCamera(SimulatedCamera):
     """`flatten.hal.Camera` over the scene's eye-in-hand camera. `before_capture` (e.g.
     pushing the cloth simulation's vertices into a `ClothVisual`) runs before each render."""
 
     def __init__(self, workcell: SapienWorkcellScene, before_capture=None):
+        super().__init__(before_capture)
         self.workcell = workcell
-        self.before_capture = before_capture
 
-    def capture(self) -> Frame:
-        if self.before_capture is not None:
-            self.before_capture()
+    def render(self) -> Frame:
         return self.workcell.capture()
 
     def image_size(self) -> tuple[int, int]:

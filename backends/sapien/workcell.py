@@ -9,17 +9,14 @@ vertices into a render mesh first.
 from __future__ import annotations
 
 import math
-from typing import Any
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from backends.panda import robot_model
-from backends.sim.arm import (
-    ArmConfig,
-    PressDragConfig,
-    SimulatedWorkcell,
-    tuples,
-)
+from backends.sim.impedance_arm import ImpedanceArm
+from backends.sim.workcell import SimulatedOperatorSteps, SimulatedTruth, SimulatedWorkcell
 from backends.warp_cloth.cloth import WarpCloth
 from backends.warp_cloth.params import Finger
 from flatten.hal import BackendError
@@ -34,6 +31,9 @@ from flatten.operators import (
 )
 
 from .config import SapienConfig
+
+if TYPE_CHECKING:
+    from .scene import ClothVisual
 
 CRUMPLE_DT = 1.0 / 60.0  # s per step of the moved patch unless backend.crumple.dt says otherwise
 # The arm's hooks leave the cloth unstepped while it is at rest and the finger is away: every
@@ -51,32 +51,35 @@ def _check_vulkan(err: Exception) -> BackendError:
 
 
 class SapienWorkcell(SimulatedWorkcell):
-    def __init__(self, config: SapienConfig, operator: CrumpleStyle) -> None:
+    def __init__(self, config: SapienConfig, style: CrumpleStyle) -> None:
         import warp as wp
 
         from .arm import SapienArm
-        from .scene import SapienCamera, SapienWorkcellScene, SceneConfig
+        from .scene import SapienCamera, SapienWorkcellScene
 
         wp.config.log_level = wp.LOG_WARNING  # no banner or module-load lines on the terminal
         self.config = config
-        self.operator = operator
+        self.style = style
         try:
-            scene = SapienWorkcellScene(SceneConfig(**config.scene))
+            scene = SapienWorkcellScene(config.scene)
         except RuntimeError as err:
             if "render" in str(err).lower() or "vulkan" in str(err).lower():
                 raise _check_vulkan(err) from None
             raise
         self.scene = scene
-        arm = SapienArm(scene, ArmConfig(**tuples(config.arm)), PressDragConfig(**config.press))
+        arm = SapienArm(scene, config.arm, config.press)
         arm.reset()
         self.cloth = WarpCloth(config.cloth, center_xy=config.cloth_center_xy, table_z=scene.table_top_z,
                                device=config.device)
         self.visual = scene.add_cloth_visual(config.cloth_rgb)
         self._cloth_dt = config.cloth_every * scene.timestep
-        self._press_force = arm.press_defaults.press_force  # the grip's normal force (Coulomb: mu x F)
+        self._press_force = config.press.press_force  # the grip's normal force (Coulomb: mu x F)
         self._calibrating = False
         arm.add_step_hook(self._step_cloth, every=config.cloth_every)
         camera = SapienCamera(scene, before_capture=self._draw_cloth)
+        self._operator_steps = SapienOperatorSteps(self.cloth, arm, style, config.crumple, self.health,
+                                                   scene.table_top_z)
+        self._truth = SapienTruth(self.cloth, self.visual)
         super().__init__(camera=camera, arm=arm, tool_T_cam=robot_model.tool_T_cam(),
                          table_z=scene.table_top_z, name="sapien")
 
@@ -95,29 +98,6 @@ class SapienWorkcell(SimulatedWorkcell):
         if not self._calibrating:
             self.visual.update(self.cloth.positions(), self.cloth.faces())
 
-    # --- protocol steps --------------------------------------------------------------
-    def pick_lift_drop(self, move: PickLiftDrop) -> None:
-        """Grab the patch at `move.grasp`, lift, carry, lower, release, settle (cloth only;
-        the arm waits at the observe pose, as the operator's hands do the work). The held
-        vertices move rigidly and are laid down flat."""
-        m, cloth = self.config.crumple, self.cloth
-        dt = m.dt or CRUMPLE_DT
-        x = cloth.positions()
-        ids = grasped_vertices(x, cloth.grid_shape[0], move, m.grasp_radius_m)
-        drop_z = self.table_z + m.drop_height_m + self.config.cloth.thickness
-        for position, _, leg_done in pick_lift_drop_path(x[ids].copy(), move, drop_z, m, dt):
-            cloth.grab(ids, position)
-            cloth.step(dt)
-            if leg_done and cloth.health():
-                cloth.release()
-                return
-        cloth.release()
-        for _ in range(max(1, math.ceil(self.operator.settle_s / dt))):
-            cloth.step(dt)
-
-    def slide_palms(self, gesture: PalmGesture) -> None:
-        slide_palms(self.cloth, gesture, self.config.crumple, self.operator.settle_s)
-
     def show_chessboard(self, board) -> np.ndarray:
         """Takes the cloth off the table and lays the board flat, face up, under the observe
         pose (board x along base x, z down)."""
@@ -130,8 +110,51 @@ class SapienWorkcell(SimulatedWorkcell):
         self._calibrating = True
         return base_T_board
 
-    def health(self) -> str | None:
+    def cloth_fault(self) -> str | None:
         return None if self._calibrating else self.cloth.health()
+
+
+class SapienOperatorSteps(SimulatedOperatorSteps):
+    """The simulated operator's hands on the Warp cloth, which lies on the table at `table_z`."""
+
+    cloth: WarpCloth
+
+    def __init__(self, cloth: WarpCloth, arm: ImpedanceArm, style: CrumpleStyle, motion: CrumpleMotion,
+                 health: Callable[[], str | None], table_z: float) -> None:
+        super().__init__(cloth, arm, style, motion, health)
+        self.table_z = table_z
+
+    def pick_lift_drop(self, move: PickLiftDrop) -> None:
+        """Grab the patch at `move.grasp`, lift, carry, lower, release, settle (cloth only;
+        the arm waits at the observe pose, as the operator's hands do the work). The held
+        vertices move rigidly and are laid down flat."""
+        m, cloth = self.motion, self.cloth
+        dt = m.dt or CRUMPLE_DT
+        x = cloth.positions()
+        ids = grasped_vertices(x, cloth.grid_shape[0], move, m.grasp_radius_m)
+        drop_z = self.table_z + m.drop_height_m + cloth.params.thickness
+        for position, _, leg_done in pick_lift_drop_path(x[ids].copy(), move, drop_z, m, dt):
+            cloth.grab(ids, position)
+            cloth.step(dt)
+            if leg_done and cloth.health():
+                cloth.release()
+                return
+        cloth.release()
+        for _ in range(max(1, math.ceil(self.style.settle_s / dt))):
+            cloth.step(dt)
+
+    def slide_palms(self, gesture: PalmGesture) -> None:
+        slide_palms(self.cloth, gesture, self.motion, self.style.settle_s)
+
+
+class SapienTruth(SimulatedTruth):
+    """The Warp cloth's mesh and the segmentation id of its render mesh `visual`."""
+
+    cloth: WarpCloth
+
+    def __init__(self, cloth: WarpCloth, visual: ClothVisual) -> None:
+        super().__init__(cloth)
+        self.visual = visual
 
     def ground_truth(self) -> dict[str, Any]:
         return {"vertices": self.cloth.positions(), "faces": self.cloth.faces(),
@@ -163,7 +186,3 @@ def slide_palms(cloth: WarpCloth, gesture: PalmGesture, motion: CrumpleMotion, s
         cloth.step(dt)
         if cloth.health():
             return
-
-
-def make_sapien_workcell(config: SapienConfig, operator: CrumpleStyle) -> SapienWorkcell:
-    return SapienWorkcell(config, operator)

@@ -17,7 +17,9 @@ kinematic handles and long-range attachments; ~0.25 s wall per simulated second 
 Conventions: metres, seconds, z up, the table is the plane z = table_z.
 
 Modules: `params` (ClothParams, its mapping from the physical ClothSpec, and the Finger that
-drives a step; no Warp import, so a config is checked without starting Warp), `kernels` (one
-substep's Warp kernels), `cloth` (WarpCloth: the state, stepping by captured graphs, the
-operator's hands, health) and `bench`.
+drives a step; no Warp import, so a config is checked without starting Warp), `grid` (the
+grid's rest state, masses and constraints, numpy only), `kernels` and `constraints` (one
+substep's Warp kernels: contact, pinch and friction; the cloth's own forces), `device`
+(starting Warp), `cloth` (WarpCloth: the state, stepping by captured graphs, the operator's
+hands, health), `cantilever` and `bench`.
 """

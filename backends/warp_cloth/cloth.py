@@ -1,39 +1,36 @@
 """WarpCloth: the cloth's state on a Warp device, one `step(dt, finger)` as substeps of the
-kernels in `kernels.py` (captured as a graph and replayed), the operator's hands, health."""
+kernels in `kernels.py` and `constraints.py` (captured as a graph and replayed), the operator's
+hands, health. Each step runs inside the cloth's `timer` stage CLOTH_STEPS."""
 
 from __future__ import annotations
 
 import math
-import os
-import sys
-import tempfile
 
 import numpy as np
 import warp as wp
 
 from backends.sim.cloth_health import HealthLimits, cloth_fault
+from flatten.timing import CLOTH_STEPS, NoTimer, StageTimer
 
+from . import constraints as constraints_module
 from . import kernels as kernels_module
+from .constraints import bend_plastic, cloth_normals, hold_hinge, slide_anchor, solve_distance, solve_hinge
+from .device import resolve_device
+from .grid import grid_constraints, grid_edges, grid_faces, lumped_masses, rest_grid
 from .kernels import (
     ANCHOR_TAUT,
     LOAD_UNIT,
     SUPPORTS,
     TETHER_SLACK,
-    bend_plastic,
-    cloth_normals,
     collide,
     find_supports,
     friction_velocity,
     grip_state,
-    hold_hinge,
     pinch_candidates,
     pinch_tethers,
     predict,
     rasterize,
     roll_pinch_count,
-    slide_anchor,
-    solve_distance,
-    solve_hinge,
     taut_edges,
 )
 from .params import ClothParams, Finger
@@ -41,89 +38,9 @@ from .params import ClothParams, Finger
 __all__ = ["WarpCloth"]
 
 
-# ----------------------------------------------------------------------------- cloth
-
-
-NO_CUDA_BANNER = b"Warp CUDA warning: Could not find or load the NVIDIA CUDA driver"
-
-
-def _init_warp() -> None:
-    """wp.init() without the banner its C code prints on a machine with no CUDA driver (a
-    CPU machine is a supported place to run, not a fault); anything else it says is passed on."""
-    sys.stderr.flush()
-    saved = os.dup(2)
-    with tempfile.TemporaryFile() as caught:
-        os.dup2(caught.fileno(), 2)
-        try:
-            wp.init()
-        finally:
-            os.dup2(saved, 2)
-            os.close(saved)
-        caught.seek(0)
-        said = [line for line in caught.read().splitlines(keepends=True) if not line.startswith(NO_CUDA_BANNER)]
-    if said:
-        sys.stderr.buffer.write(b"".join(said))
-        sys.stderr.flush()
-
-
-def _resolve_device(device: str) -> str:
-    _init_warp()  # idempotent; deferred to first use so importing this module stays cheap
-    if device == "auto":
-        return "cuda" if wp.is_cuda_available() else "cpu"
-    if device.startswith("cuda") and not wp.is_cuda_available():
-        raise RuntimeError(f"WarpCloth: device {device!r} requested but CUDA is not available here")
-    if device != "cpu" and not device.startswith("cuda"):
-        raise ValueError(f"WarpCloth: device must be 'cpu', 'cuda[:n]' or 'auto', got {device!r}")
-    return device
-
-
-def _grid_constraints(n: int, h: float, p: ClothParams):
-    """Distance constraints of an n x n grid, then the bending ones (p.bending: skip-one
-    distance springs, or hinges on every three consecutive vertices of a row or a column,
-    their ends in ci, cj and their middle in cm; cm is -1 for a distance constraint), sorted
-    into colours in which no vertex repeats (so each colour is one race-free parallel
-    launch). A hinge's rest bend is the caller's to fill in."""
-    idx = np.arange(n * n, dtype=np.int32).reshape(n, n)  # idx[row, col], x along col
-    groups: list[tuple[np.ndarray, np.ndarray, np.ndarray, float, float, float]] = []
-    none = np.full((n, n), -1, dtype=np.int32)
-
-    def add(a, b, m, rest, compliance, colour_of, colours=2, compliance_c=None):
-        for colour in range(colours):
-            sel = colour_of == colour
-            groups.append((a[sel].ravel(), b[sel].ravel(), m[sel].ravel(), rest, compliance,
-                           compliance if compliance_c is None else compliance_c))
-
-    cols = np.arange(n)[None, :]
-    rows = np.arange(n)[:, None]
-    cc, rr = np.broadcast_to(cols, (n, n)), np.broadcast_to(rows, (n, n))
-    s2 = math.sqrt(2.0) * h
-    add(idx[:, :-1], idx[:, 1:], none[:, :-1], h, p.stretch_compliance, cc[:, :-1] % 2,
-        compliance_c=p.compression_compliance)
-    add(idx[:-1, :], idx[1:, :], none[:-1, :], h, p.stretch_compliance, rr[:-1, :] % 2,
-        compliance_c=p.compression_compliance)
-    add(idx[:-1, :-1], idx[1:, 1:], none[:-1, :-1], s2, p.shear_compliance, rr[:-1, :-1] % 2)
-    add(idx[:-1, 1:], idx[1:, :-1], none[:-1, 1:], s2, p.shear_compliance, rr[:-1, 1:] % 2)
-    if n >= 3 and p.bending == "hinges":  # hinges three apart share no vertex
-        add(idx[:, :-2], idx[:, 2:], idx[:, 1:-1], 0.0, p.bend_compliance, cc[:, :-2] % 3, colours=3)
-        add(idx[:-2, :], idx[2:, :], idx[1:-1, :], 0.0, p.bend_compliance, rr[:-2, :] % 3, colours=3)
-    elif n >= 3:
-        add(idx[:, :-2], idx[:, 2:], none[:, :-2], 2 * h, p.bend_compliance, (cc[:, :-2] // 2) % 2)
-        add(idx[:-2, :], idx[2:, :], none[:-2, :], 2 * h, p.bend_compliance, (rr[:-2, :] // 2) % 2)
-    groups = [g for g in groups if len(g[0])]
-    ci = np.concatenate([g[0] for g in groups]).astype(np.int32)
-    cj = np.concatenate([g[1] for g in groups]).astype(np.int32)
-    cm = np.concatenate([g[2] for g in groups]).astype(np.int32)
-    rest = np.concatenate([np.full(len(g[0]), g[3]) for g in groups]).astype(np.float32)
-    comp = np.concatenate([np.full(len(g[0]), g[4]) for g in groups]).astype(np.float32)
-    comp_c = np.concatenate([np.full(len(g[0]), g[5]) for g in groups]).astype(np.float32)
-    offsets, o = [], 0
-    for g in groups:
-        offsets.append((o, len(g[0])))
-        o += len(g[0])
-    return ci, cj, cm, rest, comp, comp_c, offsets
-
-
 class WarpCloth:
+    timer: StageTimer = NoTimer()  # the workcell's set_timer hands a bench's
+
     def __init__(self, params: ClothParams | None = None, center_xy=(0.0, 0.0), table_z: float = 0.0,
                  device: str = "cpu"):
         params = ClothParams() if params is None else params
@@ -135,36 +52,37 @@ class WarpCloth:
         self.params = params
         self.center_xy = center_xy
         self.table_z = float(table_z)
-        self.device = _resolve_device(device)
+        self.device = resolve_device(device)
         n = params.resolution
         self.grid_shape = (n, n)
         self.n_vertices = n * n
-        h = params.spacing
+        self._rest, texture = rest_grid(params, center_xy, self.table_z)
+        self._faces = grid_faces(n)
+        mass = lumped_masses(params)
+        constraints = self._order_constraints()
+        self._edge_i, self._edge_j = grid_edges(n)
+        self._max_substeps = 0
+        with wp.ScopedDevice(self.device):
+            self._allocate_vertices(mass)
+            self._allocate_constraints(*constraints)
+            self._allocate_finger()
+            self._allocate_layers(texture)
+        self._grabbed_any = False
+        self._ball_c: wp.array | None = None  # (max substeps,) trajectory of the ball centre, grown on demand
+        self._graphs: dict[int, wp.Graph] = {}
+        self._fault: str | None = None
+        self.sim_time = 0.0
 
-        # rest state, rows along y and columns along x
-        gx, gy = np.meshgrid(np.arange(n) * h - params.size_m / 2, np.arange(n) * h - params.size_m / 2)
-        # a fixed 0-0.2 mm relief (thickness variation of the weave): a perfectly planar sheet
-        # pushed in its plane slides whole instead of buckling into wrinkles as cloth does
-        texture = np.random.default_rng(12345).uniform(0.0, params.relief_m, n * n).astype(np.float32)
-        self._rest = np.stack([gx.ravel() + center_xy[0], gy.ravel() + center_xy[1],
-                               self.table_z + params.thickness / 2 + texture], axis=1).astype(np.float32)
-        idx = np.arange(n * n, dtype=np.int32).reshape(n, n)
-        a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel(), idx[1:, :-1].ravel()
-        self._faces = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)]).astype(np.int32)
-        self._faces.setflags(write=False)
-        # lumped masses: edge and corner vertices own half / a quarter of a cell
-        wgt = np.ones((n, n))
-        wgt[0, :] *= 0.5
-        wgt[-1, :] *= 0.5
-        wgt[:, 0] *= 0.5
-        wgt[:, -1] *= 0.5
-        mass = wgt.ravel() * params.mass_kg / wgt.sum()
-
-        ci, cj, cm, rest, comp, comp_c, self._colours = _grid_constraints(n, h, params)
-        # the bending constraints come last (see _grid_constraints)
+    # ------------------------------------------------------------------ construction
+    def _order_constraints(self) -> tuple[np.ndarray, ...]:
+        """The grid's constraints (ci, cj, cm, rest, compliance, compression compliance) and
+        the sweeps that solve them: the distance ones in `_sweeps`, the hinges in
+        `_hinge_sweeps` (the bending constraints come last: see grid_constraints)."""
+        n = self.params.resolution
+        ci, cj, cm, rest, comp, comp_c, self._colours = grid_constraints(n, self.params.spacing, self.params)
         self._bend_count = 2 * n * (n - 2) if n >= 3 else 0
         self._bend_offset = len(ci) - self._bend_count
-        self._hinges = params.bending == "hinges" and self._bend_count > 0
+        self._hinges = self.params.bending == "hinges" and self._bend_count > 0
         # On the CPU a launch runs its threads one after another, so the colours in order in
         # one launch are the same Gauss-Seidel sweep as one launch a colour, bit for bit, with
         # a twelfth of the launches (measured no faster at 40 x 40: the kernels' work dominates).
@@ -181,65 +99,76 @@ class WarpCloth:
             # table's friction with them
             hinge = slice(self._bend_offset, None)
             rest[hinge] = (self._rest[ci[hinge]] - 2 * self._rest[cm[hinge]] + self._rest[cj[hinge]])[:, 2]
-        self._edge_i, self._edge_j = np.concatenate([idx[:, :-1].ravel(), idx[:-1, :].ravel()]), \
-            np.concatenate([idx[:, 1:].ravel(), idx[1:, :].ravel()])
-        self._max_substeps = 0
-        dev = self.device
-        with wp.ScopedDevice(dev):
-            self._x: wp.array = wp.array(self._rest, dtype=wp.vec3)
-            self._v = wp.zeros(n * n, dtype=wp.vec3)
-            self._x_prev = wp.zeros(n * n, dtype=wp.vec3)
-            self._inv_m: wp.array = wp.array((1.0 / mass).astype(np.float32), dtype=float)
-            self._w = wp.zeros(n * n, dtype=float)
-            self._pinched = wp.zeros(n * n, dtype=int)
-            self._grabbed = wp.zeros(n * n, dtype=int)
-            self._grab_target = wp.zeros(n * n, dtype=wp.vec3)
-            self._depth_table = wp.zeros(n * n, dtype=float)
-            self._depth_ball = wp.zeros(n * n, dtype=float)
-            self._depth_self = wp.zeros(n * n, dtype=float)
-            self._ci: wp.array = wp.array(ci, dtype=int)
-            self._cj: wp.array = wp.array(cj, dtype=int)
-            self._cm: wp.array = wp.array(cm, dtype=int)
-            self._crest: wp.array = wp.array(rest, dtype=float)
-            self._crest_flat: wp.array = wp.array(rest, dtype=float)
-            self._ccomp: wp.array = wp.array(comp, dtype=float)
-            self._ccomp_c: wp.array = wp.array(comp_c, dtype=float)
-            self._lam = wp.zeros(len(ci), dtype=float)
-            self._lam_hold = wp.zeros(len(ci), dtype=float)
-            self._bend_anchor = wp.zeros(len(ci), dtype=float)  # each hinge's hysteresis anchor (slide_anchor)
-            self._normal = wp.zeros(n * n, dtype=wp.vec3)
-            self._faces_wp: wp.array = wp.array(self._faces, dtype=int)
-            self._ball_v = wp.zeros(1, dtype=wp.vec3)
-            self._ball_r = wp.ones(1, dtype=float)
-            self._ball_on = wp.zeros(1, dtype=int)
-            self._sub_dt = wp.full(1, params.substep_dt, dtype=float)
-            self._pin_count = wp.zeros(2, dtype=int)  # [previous substep, this substep]
-            self._cand_top = wp.full(1, -1.0e9, dtype=float)
-            self._resist = wp.zeros(4, dtype=int)  # uN x, y of friction on the dragged cloth [previous, this substep]
-            self._grip_mu = wp.zeros(1, dtype=float)  # friction under the gripped patch
-            self._grip_top = wp.zeros(1, dtype=float)  # height above the table of the gripped layer
-            self._anchored = wp.zeros(n * n, dtype=int)  # 1: a lower layer held on the table by the finger
-            self._finger_force = wp.full(1, params.finger_force, dtype=float)
-            self._slipped = wp.zeros(1, dtype=int)  # 1: the finger slipped off its patch until it lifts
-            self._supports = wp.full((n * n, SUPPORTS), -1, dtype=int)
-            self._covered = wp.zeros(n * n, dtype=int)  # weight of the layers on this vertex, LOAD_UNIT each
-            self._load_prev = wp.zeros(n * n, dtype=int)
-            self._taut = wp.zeros(n * n, dtype=int)  # 1: an edge of this vertex is pulled taut
-            self._tether_to = wp.full(n * n, -1, dtype=int)
-            self._tether_len = wp.zeros(n * n, dtype=float)
-            self._pin_tether_to = wp.full(n * n, -1, dtype=int)
-            self._pin_tether_len = wp.zeros(n * n, dtype=float)
-            self._rest_wp: wp.array = wp.array(self._rest, dtype=wp.vec3)
-            self._texture: wp.array = wp.array(texture, dtype=float)
-            # a lower layer must be found under every upper vertex, wherever it sits in a cell
-            self._support_radius = 0.75 * h
-            self._support_reach = math.hypot(self._support_radius, 2.0 * params.self_collision_distance)
-            self._hash = wp.HashGrid(64, 64, 16) if params.self_collision_distance > 0 else None
-        self._grabbed_any = False
-        self._ball_c: wp.array | None = None  # (max substeps,) trajectory of the ball centre, grown on demand
-        self._graphs: dict[int, wp.Graph] = {}
-        self._fault: str | None = None
-        self.sim_time = 0.0
+        return ci, cj, cm, rest, comp, comp_c
+
+    def _allocate_vertices(self, mass: np.ndarray) -> None:
+        """Each vertex's state on the device: position (at rest), velocity, inverse mass, the
+        solver's weights, pinch and grab flags, the depths of its contacts."""
+        n_v = self.n_vertices
+        self._x: wp.array = wp.array(self._rest, dtype=wp.vec3)
+        self._v = wp.zeros(n_v, dtype=wp.vec3)
+        self._x_prev = wp.zeros(n_v, dtype=wp.vec3)
+        self._inv_m: wp.array = wp.array((1.0 / mass).astype(np.float32), dtype=float)
+        self._w = wp.zeros(n_v, dtype=float)
+        self._pinched = wp.zeros(n_v, dtype=int)
+        self._grabbed = wp.zeros(n_v, dtype=int)
+        self._grab_target = wp.zeros(n_v, dtype=wp.vec3)
+        self._depth_table = wp.zeros(n_v, dtype=float)
+        self._depth_ball = wp.zeros(n_v, dtype=float)
+        self._depth_self = wp.zeros(n_v, dtype=float)
+
+    def _allocate_constraints(self, ci: np.ndarray, cj: np.ndarray, cm: np.ndarray, rest: np.ndarray,
+                              comp: np.ndarray, comp_c: np.ndarray) -> None:
+        """The constraints on the device with their multipliers, the hinges' anchors and normals,
+        and the triangles."""
+        self._ci: wp.array = wp.array(ci, dtype=int)
+        self._cj: wp.array = wp.array(cj, dtype=int)
+        self._cm: wp.array = wp.array(cm, dtype=int)
+        self._crest: wp.array = wp.array(rest, dtype=float)
+        self._crest_flat: wp.array = wp.array(rest, dtype=float)
+        self._ccomp: wp.array = wp.array(comp, dtype=float)
+        self._ccomp_c: wp.array = wp.array(comp_c, dtype=float)
+        self._lam = wp.zeros(len(ci), dtype=float)
+        self._lam_hold = wp.zeros(len(ci), dtype=float)
+        self._bend_anchor = wp.zeros(len(ci), dtype=float)  # each hinge's hysteresis anchor (slide_anchor)
+        self._normal = wp.zeros(self.n_vertices, dtype=wp.vec3)
+        self._faces_wp: wp.array = wp.array(self._faces, dtype=int)
+
+    def _allocate_finger(self) -> None:
+        """The finger's inputs of a step (filled per step, so that a captured graph stays valid)
+        and the state of its pinch and grip."""
+        p = self.params
+        self._ball_v = wp.zeros(1, dtype=wp.vec3)
+        self._ball_r = wp.ones(1, dtype=float)
+        self._ball_on = wp.zeros(1, dtype=int)
+        self._sub_dt = wp.full(1, p.substep_dt, dtype=float)
+        self._pin_count = wp.zeros(2, dtype=int)  # [previous substep, this substep]
+        self._cand_top = wp.full(1, -1.0e9, dtype=float)
+        self._resist = wp.zeros(4, dtype=int)  # uN x, y of friction on the dragged cloth [previous, this substep]
+        self._grip_mu = wp.zeros(1, dtype=float)  # friction under the gripped patch
+        self._grip_top = wp.zeros(1, dtype=float)  # height above the table of the gripped layer
+        self._anchored = wp.zeros(self.n_vertices, dtype=int)  # 1: a lower layer held on the table by the finger
+        self._finger_force = wp.full(1, p.finger_force, dtype=float)
+        self._slipped = wp.zeros(1, dtype=int)  # 1: the finger slipped off its patch until it lifts
+
+    def _allocate_layers(self, texture: np.ndarray) -> None:
+        """The layers' search (supports, loads, the hash grid), the tethers, and the rest state
+        and relief the contacts read."""
+        p, n_v, h = self.params, self.n_vertices, self.params.spacing
+        self._supports = wp.full((n_v, SUPPORTS), -1, dtype=int)
+        self._covered = wp.zeros(n_v, dtype=int)  # weight of the layers on this vertex, LOAD_UNIT each
+        self._load_prev = wp.zeros(n_v, dtype=int)
+        self._taut = wp.zeros(n_v, dtype=int)  # 1: an edge of this vertex is pulled taut
+        self._tether_to = wp.full(n_v, -1, dtype=int)
+        self._tether_len = wp.zeros(n_v, dtype=float)
+        self._pin_tether_to = wp.full(n_v, -1, dtype=int)
+        self._pin_tether_len = wp.zeros(n_v, dtype=float)
+        self._rest_wp: wp.array = wp.array(self._rest, dtype=wp.vec3)
+        self._texture: wp.array = wp.array(texture, dtype=float)
+        # a lower layer must be found under every upper vertex, wherever it sits in a cell
+        self._support_radius = 0.75 * h
+        self._support_reach = math.hypot(self._support_radius, 2.0 * p.self_collision_distance)
+        self._hash = wp.HashGrid(64, 64, 16) if p.self_collision_distance > 0 else None
 
     # ------------------------------------------------------------------ state
     def _anchor_bends(self) -> None:
@@ -386,6 +315,10 @@ class WarpCloth:
     def step(self, dt: float, finger: Finger | None = None) -> None:
         """Advance by dt seconds.  Once health() has a reason the state is frozen (stepping
         garbage would only hide where it went wrong) until reset_flat()/set_positions()."""
+        with self.timer.stage(CLOTH_STEPS):
+            self._step(dt, finger)
+
+    def _step(self, dt: float, finger: Finger | None) -> None:
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
             raise ValueError(f"step: dt must be a positive finite number, got {dt!r}")
         if dt > 1.0:
@@ -433,7 +366,8 @@ class WarpCloth:
         if len(self._graphs) >= 8:  # callers alternating many dt values: keep memory bounded
             self._graphs.clear()
         try:
-            wp.load_module(module=kernels_module, device=self.device)
+            for module in (kernels_module, constraints_module):
+                wp.load_module(module=module, device=self.device)
             with wp.ScopedCapture(device=self.device) as cap:
                 self._record_step(n_sub)
         except Exception:  # no graph support: plain launches are correct, only slower
@@ -448,7 +382,7 @@ class WarpCloth:
         gap = p.self_collision_distance
         # Coulomb on a pressed stack (flatten/cloth.py pressed_stack_motion): cloth gripping
         # cloth harder than the table grips cloth moves the layers under the finger together
-        stack_moves = int(p.self_friction >= p.table_friction)
+        stack_moves = int(p.self_friction >= p.cloth_table_friction)
         for k in range(n_sub):
             if self._hash is not None and k % p.self_collision_every == 0:
                 self._hash.build(self._x, self._support_reach)
@@ -464,7 +398,7 @@ class WarpCloth:
                 self._pin_count, self._cand_top, self._resist, self._grip_mu, self._grip_top, self._finger_force,
                 self._slipped,
                 self._ball_c, self._ball_r, self._ball_on, k, self.table_z, p.pinch_gap, p.finger_friction,
-                p.table_friction, p.self_friction, r_c + 0.5 * gap, stack_moves])
+                p.cloth_table_friction, p.self_friction, r_c + 0.5 * gap, stack_moves])
             wp.launch(predict, n, inputs=[
                 self._x, self._v, self._x_prev, self._inv_m, self._w, self._pinched, self._grabbed,
                 self._grab_target, self._depth_table, self._depth_ball, self._depth_self, self._ball_c,
@@ -498,7 +432,7 @@ class WarpCloth:
                 self._x, self._v, self._x_prev, self._w, self._depth_table, self._depth_ball,
                 self._depth_self, self._covered, self._ball_c, self._ball_v, self._ball_r, self._sub_dt,
                 self._slipped, self._pin_count, self._resist, self._tether_to, self._tether_len,
-                self._pin_tether_to, self._pin_tether_len, self._texture, k, p.table_friction, p.finger_friction,
+                self._pin_tether_to, self._pin_tether_len, self._texture, k, p.cloth_table_friction, p.finger_friction,
                 p.self_friction, p.max_speed, abs(p.gravity), self.table_z, r_c])
             wp.launch(pinch_tethers, n, inputs=[self._pinched, self._pin_count, self._rest_wp, self._pin_tether_to,
                                                  self._pin_tether_len, n, TETHER_SLACK])

@@ -25,7 +25,7 @@ __all__ = ["ClothParams", "Finger", "HINGE_SUBSTEP_DT", "PHYSICAL_FIELDS"]
 # the engine's to choose (backend.solver refuses them and names the cloth.* key to set).
 PHYSICAL_FIELDS = {
     "size_m": "size_m", "mass_kg": "areal_density_kg_m2", "thickness": "thickness_m",
-    "table_friction": "friction_table", "finger_friction": "friction_finger", "self_friction": "friction_cloth",
+    "cloth_table_friction": "friction_table", "finger_friction": "friction_finger", "self_friction": "friction_cloth",
     "skin_friction": "friction_skin",
     "stretch_compliance": "stretch_stiffness_n_per_m", "compression_compliance": "stretch_stiffness_n_per_m",
     "shear_compliance": "shear_stiffness_n_per_m", "bend_compliance": "bending_length_m",
@@ -68,7 +68,7 @@ class ClothParams:
     bend_compliance: float = 1.0 / 8.530335586671235
     damping: float = 2.0  # 1/s, linear damping of vertex velocities (air + internal)
     thickness: float = 0.003  # cloth thickness = collision margin (vertices sit at thickness/2)
-    table_friction: float = 0.26  # Coulomb, cloth on table
+    cloth_table_friction: float = 0.26  # Coulomb, cloth on table
     finger_friction: float = 1.1  # Coulomb, cloth on the silicone fingertip ball
     self_friction: float = 0.8  # Coulomb, cloth on cloth
     skin_friction: float = 0.6  # Coulomb, cloth on the operator's palm (step 3's gestures)
@@ -122,7 +122,7 @@ class ClothParams:
             positive=("size_m", "mass_kg", "thickness", "substep_dt", "pinch_gap", "max_speed", "blowup_distance",
                       "sink_tolerance", "dahl_ratio"),
             non_negative=("stretch_compliance", "shear_compliance", "bend_compliance", "compression_compliance",
-                          "damping", "table_friction", "finger_friction", "self_friction", "skin_friction",
+                          "damping", "cloth_table_friction", "finger_friction", "self_friction", "skin_friction",
                           "pinch_min_radius", "self_collision_distance", "finger_force", "bend_friction_n",
                           "bend_friction_compliance"),
             choices={"bending": BENDING_MODELS})
@@ -187,7 +187,7 @@ class ClothParams:
         thickness = max(spec.thickness_m, MIN_CONTACT_THICKNESS)
         return cls(
             size_m=spec.size_m, mass_kg=spec.mass_kg, thickness=thickness, self_collision_distance=thickness,
-            table_friction=spec.friction_table, finger_friction=spec.friction_finger,
+            cloth_table_friction=spec.friction_table, finger_friction=spec.friction_finger,
             self_friction=spec.friction_cloth, skin_friction=spec.friction_skin,
             stretch_compliance=1.0 / spec.stretch_stiffness_n_per_m,
             compression_compliance=COMPRESSION_SOFTENING / spec.stretch_stiffness_n_per_m,

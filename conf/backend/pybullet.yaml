@@ -10,8 +10,8 @@ solver:                      # Bullet's own cloth settings (backends/pybullet/cl
   resolution: 25             # nodes a side, 1.46 cm apart (SAPIEN's towel is 40x40). Bullet's cloth costs
                              # 3.9 s of CPU a simulated second at 25x25, 1.6 at 20x20, 0.58 at 15x15; 15x15
                              # runs a 20-drag trial in a third of the time but does not resolve the
-                             # operator's flaps and sank a flip's cloth through the table (README "Where a
-                             # trial's time goes")
+                             # operator's flaps and sank a flip's cloth through the table (docs/towel.md,
+                             # experiments/speed/README.md)
   spring_damping_stiffness: 0.1
   use_face_contact: true
   use_self_collision: false  # Bullet's self-collision blew the towel up in heavy and folds_heavy
@@ -27,15 +27,15 @@ solver:                      # Bullet's own cloth settings (backends/pybullet/cl
 crumple:                     # how the simulated operator moves the cloth (step 3)
   grasp_radius_m: 0.012
   drop_height_m: 0.02
-scene:                       # backends/pybullet/scene.py SceneConfig
+scene:                       # backends/pybullet/config.py SceneConfig
   width: 720
   height: 720
   fovy_deg: 60.0
   shadows: true
-arm:                         # backends/sim/arm.py ArmConfig
+arm:                         # backends/sim/arm_config.py ArmConfig
   observe_height: 0.6       # m: a 0.69 m wide view, so a cloth that slid stays in it
   move_speed: 0.5            # m/s: free-space moves (approach, return to observe) off the cloth
-press:                       # backends/sim/arm.py PressDragConfig (defaults: backends/pybullet/arm.py PRESS_DEFAULTS)
+press:                       # backends/sim/arm_config.py PressDragConfig (defaults: backends/pybullet/config.py PRESS_DEFAULTS)
   press_force: 4.0
   drag_speed: 0.05
   touch_speed: 0.004

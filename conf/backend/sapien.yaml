@@ -8,26 +8,26 @@ solver:                      # the Warp cloth's own settings (backends/warp_clot
                              # physics comes from cloth=... (conf/cloth/) through ClothParams.from_spec
   resolution: 40
   bending: springs           # springs: skip-one distance springs (the study's towel; far too soft at small
-                             # angles); hinges: Peirce's cantilever as cloth.bending_length_m says (README),
+                             # angles); hinges: Peirce's cantilever as cloth.bending_length_m says (docs/towel.md),
                              # stepped at 1/2400 s unless substep_dt is given (HINGE_SUBSTEP_DT)
   substep_dt: null           # s; null: the bending model's own (springs 1/1200 s, hinges 1/2400 s:
                              # experiments/paper-study/cloth_convergence.py)
   dahl_ratio: 4.0            # hinges: Dahl's friction spring over the hinge's stiffness (an engine convention;
-                             # with 4 a pushed ruck flattens once released: paper-study README)
+                             # with 4 a pushed ruck flattens once released: docs/towel.md)
 crumple:                     # how the simulated operator moves the cloth (step 3)
   grasp_radius_m: 0.012
   drop_height_m: 0.02
-scene:                       # backends/sapien/scene.py SceneConfig
+scene:                       # backends/sapien/config.py SceneConfig
   width: 720
   height: 720
   fovy_deg: 60.0
   shadows: true
-arm:                         # backends/sim/arm.py ArmConfig
+arm:                         # backends/sim/arm_config.py ArmConfig
   observe_height: 0.6       # m: a 0.69 m wide view, so a cloth that slid stays in it
   move_speed: 0.25
-press:                       # backends/sim/arm.py PressDragConfig
+press:                       # backends/sim/arm_config.py PressDragConfig
   press_force: 4.0
   drag_speed: 0.05
   touch_gap: 0.0003          # m: the descent comes to rest 0.3 mm above the table, inside the towel's
                              # 3 mm pile, and creeps on at 1 mm/s: 0.3 s of creep instead of 1 s, every
-                             # 1/50 s of which the cloth is stepped (README "Where a trial's time goes")
+                             # 1/50 s of which the cloth is stepped (experiments/speed/README.md)

@@ -293,7 +293,7 @@ def test_a_drag_on_a_heavily_wrinkled_towel_stays_healthy():
     # the wrinkling stream of trial 0 (flatten/config.py seeds, flatten/procedure.py spawns)
     trial_rng = np.random.default_rng(zlib.crc32(f"{style.name}:0".encode()))
     rng = np.random.default_rng(np.random.SeedSequence(int(trial_rng.integers(2**63))).spawn(2)[0])
-    steps = BulletOperatorSteps(cloth, None, style, CrumpleMotion(), cloth.health, cloth.table_z)  # type: ignore[arg-type]
+    steps = BulletOperatorSteps(cloth, None, style, CrumpleMotion(), cloth.health, cloth.table_z)
     for move in plan_wrinkles(style, rng):
         if isinstance(move, PalmGesture):
             cloth.slide_palms(move, CrumpleMotion(), style.settle_s)

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from omegaconf import OmegaConf
 import yaml
+from omegaconf import OmegaConf
 
 franky = pytest.importorskip("franky", reason="franky-control is not installed")
 rs = pytest.importorskip("pyrealsense2", reason="pyrealsense2 is not installed")
@@ -787,7 +787,7 @@ def test_a_rehearsal_calibrates_through_the_real_drivers_and_presses_where_it_sa
 
 def test_a_rehearsal_says_in_one_line_when_the_envelope_refuses_the_views(sim, tmp_path, monkeypatch):
     """Views tilted past backend.safety.max_tilt_deg are refused while planning: one line
-    saying what to change, no view sent, nothing written (README: when a view is refused)."""
+    saying what to change, no view sent, nothing written (backends/real/README.md: when a view is refused)."""
     from flatten.calibration import CalibrationError
     from flatten.cli import calibrate
 

@@ -32,7 +32,8 @@ from flatten.metrics import coverage, share_in_view
 from flatten.operators import CrumpleStyle, PickLiftDrop
 from flatten.perception.segmentation import SegmentParams, fit_cloth_colour, segment_cloth
 from flatten.policies.registry import make_policy
-from flatten.procedure import ProtocolParams, run_trial
+from flatten.procedure import run_trial
+from flatten.trial import ProtocolParams
 
 STYLE = CrumpleStyle(name="test", family="folds", picks=(1, 1))
 BACKENDS = ["sapien", "pybullet"]

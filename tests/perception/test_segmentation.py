@@ -17,9 +17,9 @@ from flatten.synthetic import SyntheticScene, Wrinkles, example_scene, render
 
 
 def previous_auto_mask(rgb: np.ndarray, params: SegmentParams) -> np.ndarray:
-    """The `auto` raw decision as it was before the coarse-to-fine pass (commit 1393ba3):
-    every pixel's features, the border fit with lstsq and np.cov, the field interpolated
-    from every 8th pixel."""
+    """The `auto` raw decision without the coarse-to-fine pass, the reference the fast path is
+    held to: every pixel's features, the border fit with lstsq and np.cov, the field
+    interpolated from every 8th pixel."""
     x = rgb.astype(np.float32)
     total = cv2.transform(x, np.ones((1, 3), np.float32)) + np.float32(30.0)
     scale = np.float32(255.0) / total

@@ -26,8 +26,9 @@ from flatten.perception.segmentation import SegmentParams
 from flatten.policies.base import Observation, TrialStop
 from flatten.policies.human import HumanPolicy
 from flatten.policies.registry import make_policy
-from flatten.procedure import ProtocolParams, run_trial
+from flatten.procedure import run_trial
 from flatten.synthetic import example_scene, render
+from flatten.trial import ProtocolParams
 
 CHROMIUM = Path("/usr/bin/chromium")
 needs_browser = pytest.mark.skipif(not CHROMIUM.exists(), reason="Debian's chromium is not installed (scripts/setup.sh)")

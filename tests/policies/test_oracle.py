@@ -113,8 +113,8 @@ def bench_methods(backend: str, methods: str, *towel: str) -> dict[str, dict]:
 def test_oracle_flattens_faster_than_random_on_pybullet():
     """A benchmark-style comparison over quick trials on the same wrinkled towel: the figures
     are printed; the check is on the gain in R per step and the final R. In PyBullet's study
-    the oracle needs fewer steps than random (paired -5.8 +- 4.1 at 8911d91); in SAPIEN's it
-    does not (the follow study at 31342d0: -0.07 +- 1.35 steps, final R +0.031 +- 0.037: its
+    the oracle needs fewer steps than random (paired -4.53 +- 3.85); in SAPIEN's it does not
+    (+0.60 +- 3.05 steps, final R +0.017 +- 0.046; experiments/paper-study/README.md: its
     towel slides whole once a ruck's slack is taken up, and random's outward drags do that
     too), so one SAPIEN towel says nothing either way (moderate trial 1: random has ended its
     3 drags at 0.861 and at 0.985, as its points fell, the oracle at 0.984). A trial of each

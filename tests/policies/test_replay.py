@@ -20,8 +20,9 @@ from flatten.config import CONF_DIR
 from flatten.perception.segmentation import SegmentParams
 from flatten.policies.base import Observation, TrialStop
 from flatten.policies.registry import make_policy
-from flatten.procedure import ProtocolParams, run_trial
+from flatten.procedure import run_trial
 from flatten.record import RecordConfig, Recorder
+from flatten.trial import ProtocolParams
 
 PROTOCOL = ProtocolParams(max_steps=4, flat_threshold=0.999)
 RGB = np.zeros((240, 240, 3), np.uint8)

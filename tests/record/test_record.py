@@ -21,9 +21,10 @@ from backends.synthetic.workcell import SyntheticWorkcell
 from flatten.config import CONF_DIR
 from flatten.perception.segmentation import SegmentParams
 from flatten.policies.registry import make_policy
-from flatten.procedure import ProtocolParams, run_trial
+from flatten.procedure import run_trial
 from flatten.record import JsonDecoderFactory, RecordConfig, Recorder, decode_jpeg, read_mcap
 from flatten.record.rrd import rrd_column, rrd_rows
+from flatten.trial import ProtocolParams
 
 FOXGLOVE = {
     "/camera/image": "foxglove.CompressedImage", "/camera/calibration": "foxglove.CameraCalibration",
@@ -179,7 +180,8 @@ KILLED_CHILD = textwrap.dedent("""
     import sys, time, numpy as np
     from flatten.policies.base import PolicyBase
     from flatten.policies.registry import make_policy
-    from flatten.procedure import ProtocolParams, run_trial
+    from flatten.procedure import run_trial
+    from flatten.trial import ProtocolParams
     from flatten.record import RecordConfig, Recorder
     from backends.synthetic.workcell import SyntheticWorkcell
     from flatten.perception.segmentation import SegmentParams
