@@ -40,8 +40,8 @@ class ProtocolParams:
     # than follow_tolerance_m from the view's centre, and captures again: a towel slides whole
     # under a drag (a finger's grip is ~30 x the table's), and with a fixed view it slid out and
     # counted as lost coverage (the proposed method's final share in view was 0.65 on SAPIEN).
-    # "fixed": the backend's observe pose every time (the studies before 2026-12-22). An arm that
-    # cannot move its observe pose (the real cell's taught one) keeps it either way.
+    # "fixed": the backend's observe pose every time, as a camera fixed over the table sees. An
+    # arm that cannot move its observe pose (the real cell's taught one) keeps it either way.
     view: str = "follow"
     follow_tolerance_m: float = 0.03
 

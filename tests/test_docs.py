@@ -10,7 +10,8 @@
 - README.md, docs/*.md and experiments/*/README.md name no commit and no date (the history
   of a study is in its history.md);
 - every relative link in them and in the studies' history.md points to a file or folder that
-  exists.
+  exists;
+- docs/perception.md's Python runs.
 """
 
 from __future__ import annotations
@@ -241,3 +242,15 @@ def test_a_readme_command_passes_its_checks(line, entry, argv, workdir, monkeypa
             next(iter(record.main(argv)))
     else:
         pytest.fail(f"README.md:{line}: {entry} is not an entry point this test knows")
+
+
+def test_the_python_of_docs_perception_runs_on_the_example_image():
+    """docs/perception.md's snippet, with `rgb` the example image (its imports are the API's)."""
+    import cv2
+
+    text = (REPO / "docs" / "perception.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
+    assert blocks
+    rgb = cv2.imread(str(REPO / "data" / "examples" / "wrinkled_cloth.jpg"))[..., ::-1].copy()
+    for block in blocks:
+        exec(compile(block, "docs/perception.md", "exec"), {"rgb": rgb})

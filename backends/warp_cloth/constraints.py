@@ -1,6 +1,3 @@
-# Warp's types in the kernels' annotations are calls Warp reads to compile them, unknown to mypy
-# (as kernels.py's, which pyproject.toml's override covers): only the errors they cause are off.
-# mypy: disable-error-code="valid-type, operator, index"
 """The Warp kernels of the cloth's own forces in one substep (backends/warp_cloth/cloth.py
 launches them): the distance constraints (stretch, shear, skip-one bending springs and their
 plastic flow) and the hinges (bending along the normal, with Dahl's friction).

@@ -3,7 +3,7 @@
     taskset -c 0 .venv/bin/python experiments/speed/cloth_by_phase.py [HYDRA OVERRIDES ...]
 
 Runs one trial as `python -m flatten.run` does (the default: proposed, moderate, trial 0;
-`protocol.stop_at_flat=false method=random` is the 20-drag trial of the README) and counts, for
+`protocol.stop_at_flat=false method=random` is the 20-drag trial of experiments/speed/README.md) and counts, for
 each phase of the arm's press-and-drag (approach, descent and press, drag and hold, lift,
 return; "outside" is the operator's wrinkling and the observe moves), the cloth hook's calls,
 the calls that stepped the towel (it is skipped at rest with the finger away), the simulated

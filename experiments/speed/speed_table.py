@@ -1,11 +1,14 @@
-"""Writes the README's speed table from the trial bench's JSON lines, so no figure there is typed:
+"""Writes the speed tables from the trial bench's JSON lines, so no figure there is typed:
 
-    .venv/bin/python experiments/speed/speed_table.py README.md experiments/speed/*.jsonl
+    .venv/bin/python experiments/speed/speed_table.py --current experiments/speed/README.md experiments/speed/*.jsonl
+    .venv/bin/python experiments/speed/speed_table.py experiments/speed/history.md experiments/speed/*.jsonl
 
 Each file is the output of one `python -m flatten.bench trial ...` (its last line the trial's
 summary with the commit it ran). The table replaces what lies between `<!-- speed:begin -->`
 and `<!-- speed:end -->`: one column a file, seconds a stage, then the trial's figures; the
-columns go SAPIEN first, then PyBullet, each in the order of their commits (git's commit time).
+columns go SAPIEN first, then PyBullet, each in the order of their commits (git's commit time),
+headed by engine and commit. `--current` keeps each engine's newest column only, headed by the
+engine's name: the README says what holds now, its history.md when each column was measured.
 """
 
 from __future__ import annotations
@@ -35,13 +38,24 @@ def commit_time(commit: str | None) -> int:
     return int(done.stdout.strip()) if done.returncode == 0 and done.stdout.strip() else 0
 
 
-def table(paths: list[Path]) -> list[str]:
+def column(summary: dict, current: bool) -> str:
+    """A column's head: the engine and the commit it ran (a + for uncommitted changes), or in the
+    current table the engine alone."""
+    if current:
+        return summary["backend"] + (" (uncommitted changes)" if summary.get("dirty") else "")
+    return f"{summary['backend']} {summary['commit'][:7] if summary.get('commit') else '?'}{'+' if summary.get('dirty') else ''}"
+
+
+def table(paths: list[Path], current: bool = False) -> list[str]:
     runs = [(p, *load(p)) for p in paths]
     runs.sort(key=lambda run: (run[2]["backend"] != "sapien", commit_time(run[2].get("commit"))))
-    head = "| stage (s, one core) | " + " | ".join(
-        f"{s['backend']} {s['commit'][:7] if s.get('commit') else '?'}{'+' if s.get('dirty') else ''}" for _, _, s in runs) + " |"
+    if current:  # each engine's newest run (the last of its commits, as sorted above)
+        runs = list({run[2]["backend"]: run for run in runs}.values())
+    head = "| stage (s, one core) | " + " | ".join(column(s, current) for _, _, s in runs) + " |"
+    files = ("the newest `BACKEND-COMMIT.jsonl` of each engine in `experiments/speed/`" if current
+             else "files in `experiments/speed/`")
     out = [f"Trial bench, `{runs[0][2]['method']}` `{runs[0][2]['operator']}` trial {runs[0][2]['trial']}, "
-           "`protocol.stop_at_flat=false` (files in `experiments/speed/`):", "", head,
+           f"`protocol.stop_at_flat=false` ({files}):", "", head,
            "|---|" + "---:|" * len(runs)]
     for stage in STAGES:
         if any(stage in st for _, st, _ in runs):
@@ -53,14 +67,17 @@ def table(paths: list[Path]) -> list[str]:
 
 
 def main(argv: list[str]) -> None:
+    current = argv[:1] == ["--current"]
+    argv = argv[1:] if current else argv
     if len(argv) < 2:
-        sys.exit("usage: speed_table.py README.md BENCH.jsonl [...]")
+        sys.exit("usage: speed_table.py [--current] README.md BENCH.jsonl [...]")
     readme = Path(argv[0])
     text = readme.read_text()
     if BEGIN not in text or END not in text:
         sys.exit(f"error: {readme} has no {BEGIN} ... {END} block to fill")
     head, rest = text.split(BEGIN, 1)
-    readme.write_text(head + BEGIN + "\n" + "\n".join(table([Path(p) for p in argv[1:]])) + "\n" + END + rest.split(END, 1)[1])
+    lines = table([Path(p) for p in argv[1:]], current)
+    readme.write_text(head + BEGIN + "\n" + "\n".join(lines) + "\n" + END + rest.split(END, 1)[1])
 
 
 if __name__ == "__main__":

@@ -58,7 +58,8 @@ class Observation:
                 return False
         return self.intrinsics == other.intrinsics and self.refused == other.refused
 
-    __hash__ = None  # type: ignore[assignment]  (holds arrays)
+    # (it holds arrays: no hash)
+    __hash__ = None  # type: ignore[assignment]
 
 
 @dataclass(frozen=True)

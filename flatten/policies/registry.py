@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import fields, is_dataclass
 from typing import Any
 
-from flatten.policies.base import Policy
+from flatten.policies.base import Policy, PolicyBase
 from flatten.policies.heuristic import HeuristicPolicy
 from flatten.policies.human import HumanPolicy
 from flatten.policies.learned import LearnedPolicy
@@ -54,7 +54,8 @@ def check_policy(name: str, params: dict[str, Any]) -> None:
         raise ValueError(f"unknown method {name!r}; choose one of: {', '.join(sorted(registry))}")
     cls = registry[name]
     try:
-        cls.check_params(params)  # type: ignore[attr-defined]  (every method is a PolicyBase)
+        assert issubclass(cls, PolicyBase)  # (every method is one)
+        cls.check_params(params)
     except TypeError as err:
         takes = ", ".join(sorted(policy_fields(name)))
         raise ValueError(f"bad parameters for method {name!r} ({err}); it takes: {takes}") from None
