@@ -6,7 +6,8 @@ without building it)."""
 
 from __future__ import annotations
 
-import zlib
+import difflib
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -21,7 +22,7 @@ from flatten.errors import UsageError
 from flatten.operators import CrumpleStyle
 from flatten.perception.gabor import GaborParams
 from flatten.perception.segmentation import SegmentParams
-from flatten.trial import ProtocolParams
+from flatten.trial import ProtocolParams, trial_seed
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 GROUPS = ("backend", "cloth", "method", "operator", "protocol", "perception")
@@ -39,27 +40,123 @@ def check_choice(group: str, choice: str) -> None:
 
 def compose_config(overrides: list[str]) -> DictConfig:
     """conf/config.yaml with `overrides` (Hydra's syntax, no hydra.* keys), as a job would
-    see it; an unknown group choice, or Hydra's own override error, is one line."""
-    from hydra import compose, initialize_config_dir
+    see it; a key the config does not know, an unknown group choice, or Hydra's own override
+    error, is one line."""
+    return compose_overrides(overrides)[0]
 
-    for arg in overrides:
-        key, _, value = arg.partition("=")
-        if key.lstrip("+~") in GROUPS:
-            check_choice(key.lstrip("+~"), value)
 
+def compose_overrides(overrides: list[str]) -> tuple[DictConfig, list[str]]:
+    """The composed config of `overrides`, and those of them that set a key a config group's
+    YAML lacks (backend.arm.observe_region_x): composed as +KEY=VALUE, so that the group's
+    typed check (TrialSpec.from_config) decides whether the key exists, where Hydra would
+    refuse any key its YAML lacks. A key outside the groups (trial, record.*, a misspelt
+    group) must be in conf/config.yaml: else one UsageError naming the nearest known key,
+    with or without "+"."""
+    from hydra import initialize_config_dir
+    from hydra.core.override_parser.types import OverrideType
+
+    parsed = parse_overrides(overrides)
+    for o in parsed:
+        if o.key_or_group in GROUPS and o.type != OverrideType.DEL and not o.is_sweep_override():
+            check_choice(o.key_or_group, str(o.get_value_element_as_str()))
+    choices = [o for o in parsed if is_group_override(o.key_or_group)]
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        try:
-            return compose("config", overrides=list(overrides))
-        except Exception as err:
-            # A key the YAML lacks inside a config group (backend.solver.mass_kg, an old
-            # backend.cloth.*): composed with "+" so that our own checks name it and what to
-            # set instead, where Hydra would only suggest appending it.
-            grouped = [a if a.startswith(("+", "~")) or a.split(".", 1)[0] not in GROUPS else "+" + a for a in overrides]
-            try:
-                return compose("config", overrides=grouped)
-            except Exception:
-                lines = [line.strip() for line in str(err).strip().splitlines() if line.strip()]
-                raise UsageError(" ".join(lines[:2])[:300]) from None
+        known = set(dotted_keys(_compose([str(o.input_line) for o in choices])))
+        composed_as, added = [], []
+        for o in parsed:
+            key, line = o.key_or_group, str(o.input_line)
+            if is_group_override(key) or key == "hydra" or key.startswith("hydra."):
+                composed_as.append(line)
+                continue
+            in_group = key.split(".", 1)[0] in GROUPS and "." in key
+            if o.type == OverrideType.ADD and key in known:
+                raise UsageError(f"{key} is in the config already; set it without +: {line[1:]}")
+            if key not in known and not in_group:
+                raise UsageError(unknown_key_message(key, known))
+            if key not in known and in_group and o.type == OverrideType.CHANGE:
+                composed_as.append("+" + line)
+                added.append(line)
+                continue
+            composed_as.append(line)
+        return _compose(composed_as), added
+
+
+def _compose(overrides: list[str]) -> DictConfig:
+    from hydra import compose
+
+    try:
+        return compose("config", overrides=list(overrides))
+    except Exception as err:  # Hydra's own words, in one line
+        lines = [line.strip() for line in str(err).strip().splitlines() if line.strip()]
+        raise UsageError(" ".join(lines[:2])[:300]) from None
+
+
+def parse_overrides(overrides: list[str]) -> list[Any]:
+    """Hydra's parse of the command line's overrides (hydra.core.override_parser Override
+    objects); its syntax error is one line."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    try:
+        return list(OverridesParser.create().parse_overrides(list(overrides)))
+    except Exception as err:
+        raise UsageError(" ".join(str(err).split())[:300]) from None
+
+
+def is_group_override(key: str) -> bool:
+    """backend=..., +perception=..., hydra/launcher=...: a choice of a config group, not a key."""
+    return key.lstrip("+~") in GROUPS or "/" in key
+
+
+def dotted_keys(cfg: Any, prefix: str = "") -> list[str]:
+    """Every key of a composed config as Hydra's overrides spell it (sections and list items too:
+    record, record.rerun, backend.cloth_center_xy.0)."""
+    node = OmegaConf.to_container(cfg, resolve=False) if OmegaConf.is_config(cfg) else cfg
+    if isinstance(node, dict):
+        items = [(str(k), v) for k, v in node.items()]
+    elif isinstance(node, list):
+        items = [(str(i), v) for i, v in enumerate(node)]
+    else:
+        return []
+    keys: list[str] = []
+    for name, value in items:
+        keys.append(prefix + name)
+        keys += dotted_keys(value, prefix + name + ".")
+    return keys
+
+
+def nearest_key(key: str, known: set[str] | list[str]) -> str | None:
+    """The known key `key` most likely stands for: one ending in it (max_steps ->
+    protocol.max_steps), else the closest spelling (protocl.max_steps -> protocol.max_steps)."""
+    known = sorted(known)
+    ending = [k for k in known if k.endswith("." + key)]
+    if ending:
+        return min(ending, key=len)
+    close = difflib.get_close_matches(key, known, n=1, cutoff=0.6)
+    return close[0] if close else None
+
+
+def unknown_key_message(key: str, known: set[str]) -> str:
+    near = nearest_key(key, known)
+    if near:
+        return f"unknown key {key}; did you mean {near}?"
+    return f"unknown key {key}; the config has no such key (python -m flatten.run --cfg job prints them all)"
+
+
+UNKNOWN_KEY = re.compile(r"unknown key (?P<key>\S+); (?P<lead>(?:\S+ )?takes: )(?P<names>.*)")
+
+
+def with_nearest_name(message: str) -> str:
+    """A typed check's "unknown key K; ... takes: a, b, c", with the name K most likely stands
+    for put first ("did you mean ...?"); any other message as it is."""
+    m = UNKNOWN_KEY.fullmatch(message)
+    if m is None:
+        return message
+    key = m["key"]
+    prefix, _, name = key.rpartition(".")
+    close = difflib.get_close_matches(name, m["names"].split(", "), n=1, cutoff=0.6)
+    if not close:
+        return message
+    return f"unknown key {key}; did you mean {prefix + '.' if prefix else ''}{close[0]}? {m['lead']}{m['names']}"
 
 
 def compose_trial(overrides: list[str]) -> tuple[DictConfig, TrialSpec]:
@@ -89,6 +186,13 @@ class TrialSpec:
 
     @classmethod
     def from_config(cls, cfg: DictConfig) -> TrialSpec:
+        try:
+            return cls._from_config(cfg)
+        except UsageError as err:
+            raise UsageError(with_nearest_name(str(err))) from None
+
+    @classmethod
+    def _from_config(cls, cfg: DictConfig) -> TrialSpec:
         raw = OmegaConf.to_container(cfg, resolve=True)
         assert isinstance(raw, dict)
         for group in GROUPS:
@@ -110,7 +214,7 @@ class TrialSpec:
         gabor = dataclass_from(GaborParams, dict(perception.get("gabor") or {}), "perception.gabor")
         seed = raw.get("seed")
         if seed is None:
-            seed = zlib.crc32(f"{operator.name}:{trial}".encode())
+            seed = trial_seed(operator.name, trial)
         if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
             raise UsageError(f"seed must be a non-negative integer or null, got {seed!r}")
         method = raw["method"]

@@ -38,6 +38,7 @@ again (`protocol.on_unreachable: next`, up to `max_refusals` points a step); wit
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium
@@ -48,11 +49,12 @@ from flatten import ENV_ID
 from flatten.geometry import depth_at, direction_to_base, invert, pixel_to_base
 from flatten.hal import BackendError, DragResult, Frame, Workcell
 from flatten.metrics import coverage, is_flat, relative_coverage, share_in_view
+from flatten.operators import CrumpleStyle
 from flatten.perception import NoClothError
 from flatten.perception.segmentation import ClothColour, SegmentParams, fit_cloth_colour, segment_cloth
 from flatten.policies.base import Action, Observation, Privileged
 from flatten.timing import RECORDING, SEGMENTATION_AND_POLICY, NoTimer, StageTimer
-from flatten.trial import NoObserver, ProtocolParams, StepRecord, TrialObserver, TrialResult
+from flatten.trial import NoObserver, ProtocolParams, StepRecord, TrialObserver, TrialResult, trial_seed, trial_streams
 
 FOLLOW_MOVES = 2  # (protocol.view follow) observe-pose moves at most, per capture
 
@@ -75,7 +77,7 @@ class FlattenEnv(gymnasium.Env):
     def __init__(self, workcell: Workcell, protocol: ProtocolParams | None = None,
                  segment: SegmentParams | None = None, observer: TrialObserver | None = None,
                  owns_workcell: bool = False, render_mode: str | None = None, privileged: bool = False,
-                 timer: StageTimer | None = None) -> None:
+                 timer: StageTimer | None = None, styles: Callable[[str], CrumpleStyle] | None = None) -> None:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.workcell = workcell
@@ -86,6 +88,7 @@ class FlattenEnv(gymnasium.Env):
         self.privileged = privileged
         self.render_mode = render_mode
         self.timer = timer or NoTimer()
+        self.styles = styles  # an operator's name -> its style (conf/operator/), for reset's options
         width, height = workcell.camera.image_size()
         self.observation_space = spaces.Dict({
             "rgb": spaces.Box(0, 255, (height, width, 3), np.uint8),
@@ -132,12 +135,12 @@ class FlattenEnv(gymnasium.Env):
         return float(centre[0]), float(centre[1])
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict, dict]:
-        """Steps 1-3. The wrinkling draws from `options["rng"]` (a np.random.Generator, as the
-        procedure hands its trial's stream) or else from the generator `seed` gives."""
+        """Steps 1-3. The wrinkling draws from the generator `seed` gives, or from the task
+        `options` name: {"trial": N, "operator": NAME} is trial N of that operator's style
+        (default: the env's), the same wrinkled towel as `flatten.run trial=N operator=NAME`;
+        {"rng": generator} draws from that generator (the procedure hands its trial's stream)."""
         super().reset(seed=seed)
-        rng = (options or {}).get("rng", self.np_random)
-        if not isinstance(rng, np.random.Generator):
-            raise ValueError(f"options['rng'] must be a numpy.random.Generator, got {type(rng).__name__}")
+        rng = self._task_rng(dict(options or {}))
         self.record, self.refused = new_record(), []
         refusal = self.workcell.arm.observe_over(None)  # every trial starts from the configured view
         if refusal:
@@ -156,6 +159,30 @@ class FlattenEnv(gymnasium.Env):
         self.record.initial_coverage = self.record.coverage[0]
         self._judge(self.workcell.health())
         return self._observation(), self._info()
+
+    def _task_rng(self, options: dict[str, Any]) -> np.random.Generator:
+        """The wrinkling's generator of reset's `options` (see reset)."""
+        unknown = sorted(set(options) - {"rng", "trial", "operator"})
+        if unknown:
+            raise ValueError(f"unknown reset option {unknown[0]!r}; reset takes: trial, operator, rng")
+        if "rng" in options:
+            if "trial" in options or "operator" in options:
+                raise ValueError("reset options: give 'rng', or 'trial' and 'operator', not both")
+            if not isinstance(options["rng"], np.random.Generator):
+                raise ValueError(f"options['rng'] must be a numpy.random.Generator, got {type(options['rng']).__name__}")
+            return options["rng"]
+        if "trial" not in options and "operator" not in options:
+            return self.np_random
+        steps = self.workcell.operator_steps
+        if "operator" in options:
+            if self.styles is None:
+                raise ValueError("options['operator'] needs the environment of gymnasium.make('flatten/Flatten-v0', ...), "
+                                 "which knows conf/operator/")
+            steps.style = self.styles(str(options["operator"]))
+        trial = options.get("trial", 0)
+        if not isinstance(trial, int) or isinstance(trial, bool) or trial < 0:
+            raise ValueError(f"options['trial'] must be a non-negative integer, got {trial!r}")
+        return trial_streams(np.random.default_rng(trial_seed(steps.style.name, trial)))[0]
 
     def step(self, action: Action | np.ndarray | Any) -> tuple[dict, float, bool, bool, dict]:
         """Steps 5-6 for the operation point and direction of `action` (step 4's choice)."""
@@ -315,10 +342,15 @@ def make_env(backend: str = "sapien", overrides: list[str] | tuple[str, ...] = (
 
     check_choice("backend", backend)
     _, spec = compose_trial([f"backend={backend}", *overrides])
+
+    def style_of(name: str) -> CrumpleStyle:
+        check_choice("operator", name)
+        return compose_trial([f"backend={backend}", *overrides, f"operator={name}"])[1].operator
+
     cell = make_workcell(spec.backend, spec.backend_config, spec.operator)
     if spec.hand_eye is not None:
         cell.tool_T_cam = spec.hand_eye
-    return FlattenEnv(cell, spec.protocol, spec.segment, owns_workcell=True, render_mode=render_mode)
+    return FlattenEnv(cell, spec.protocol, spec.segment, owns_workcell=True, render_mode=render_mode, styles=style_of)
 
 
 def new_record() -> TrialResult:

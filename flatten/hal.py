@@ -14,6 +14,7 @@ from typing import Any, ClassVar, Literal, Self
 import cv2
 import numpy as np
 
+from flatten.operators import CrumpleStyle
 from flatten.timing import StageTimer
 
 DistortionModel = Literal["none", "brown_conrady", "kannala_brandt4"]
@@ -180,7 +181,10 @@ class Arm(ABC):
 
 class OperatorSteps(ABC):
     """The protocol's steps that are the operator's, not the robot's: a script on a simulated
-    cell, prompts to the person at the real one."""
+    cell, prompts to the person at the real one. `style` is how they wrinkle (conf/operator/);
+    the environment sets it for a task of another operator."""
+
+    style: CrumpleStyle
 
     @abstractmethod
     def make_flat(self) -> None:

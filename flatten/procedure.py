@@ -17,7 +17,7 @@ from flatten.perception import NoClothError
 from flatten.perception.segmentation import SegmentParams
 from flatten.policies.base import Policy, TrialStop
 from flatten.timing import SEGMENTATION_AND_POLICY, NoTimer, StageTimer
-from flatten.trial import ProtocolParams, TrialObserver, TrialResult
+from flatten.trial import ProtocolParams, TrialObserver, TrialResult, trial_streams
 
 __all__ = ["run_trial"]
 
@@ -34,7 +34,7 @@ def run_trial(
     """One trial. `rng` drives the wrinkling and the policy (spawned into two streams so
     that every method meets the same wrinkled cloth for the same seed); `timer`
     (flatten/timing.py) is told where the time goes."""
-    wrinkle_rng, policy_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(int(rng.integers(2**63))).spawn(2))
+    wrinkle_rng, policy_rng = trial_streams(rng)
     timer = timer or NoTimer()
     t0 = time.perf_counter()
     env = FlattenEnv(workcell, protocol, segment, observer, privileged=policy.needs_ground_truth, timer=timer)

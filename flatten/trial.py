@@ -6,6 +6,7 @@ these from here, so none of them imports another to get them.
 
 from __future__ import annotations
 
+import zlib
 from dataclasses import asdict, dataclass, field
 from typing import Any, Protocol
 
@@ -104,6 +105,19 @@ class TrialResult:
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+
+def trial_streams(rng: np.random.Generator) -> tuple[np.random.Generator, np.random.Generator]:
+    """The wrinkling's and the method's generators of a trial drawn from `rng` (flatten.run's:
+    `default_rng(seed)`), two streams, so that every method meets the same wrinkled cloth for
+    the same seed."""
+    wrinkle, policy = np.random.SeedSequence(int(rng.integers(2**63))).spawn(2)
+    return np.random.default_rng(wrinkle), np.random.default_rng(policy)
+
+
+def trial_seed(operator: str, trial: int) -> int:
+    """The seed of trial `trial` of operator `operator` (flatten.run's `seed: null`)."""
+    return zlib.crc32(f"{operator}:{trial}".encode())
 
 
 class TrialObserver(Protocol):

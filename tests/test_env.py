@@ -262,3 +262,39 @@ def test_what_comes_into_view_after_the_flat_capture_is_cloth_only_in_the_cloths
     assert env_with(None, base=False) == without  # nothing else in view: the same mask
     assert env_with(8.0, base=True) == pytest.approx(without, abs=1e-3)
     assert env_with(None, base=True) > without + 0.1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("backend, overrides", [("sapien", []), ("pybullet", ["backend.solver.resolution=15"])])
+def test_gymnasiums_checker_passes_on_the_registered_environment_of_each_engine(backend, overrides):
+    """check_env on `gymnasium.make(...).unwrapped`: with the env's spec its determinism checks
+    run (reset(seed) -> reset() -> reset(seed) must give the same observation), here with the
+    default operator's wrinkles and the camera following the towel. A reset teleports the arm
+    to the observe configuration with its step count at 0, and each return to the observe pose
+    ends on that configuration, so a reset does not depend on where the last one left the arm."""
+    env = gymnasium.make(ENV_ID, backend=backend, overrides=["protocol=quick", *overrides])
+    try:
+        assert env.spec is not None and env.spec.id == ENV_ID
+        check_env(env.unwrapped, skip_render_check=True)
+    finally:
+        env.close()
+
+
+def test_reset_with_a_trial_and_an_operator_is_that_trial_of_flatten_run(tmp_path):
+    """reset(options={"trial": N, "operator": NAME}) wrinkles the towel as `flatten.run trial=N
+    operator=NAME` does (the seed from the operator's name and the trial, the wrinkling's stream
+    of it), so the first R is the run's; another trial is another towel."""
+    from conftest import synthetic_run
+
+    record = synthetic_run(tmp_path, "trial=3", "operator=gentle")
+    env = gymnasium.make(ENV_ID, backend="synthetic", overrides=["protocol=quick"])
+    try:
+        _, info = env.reset(options={"trial": 3, "operator": "gentle"})
+        assert env.unwrapped.workcell.operator_steps.style.name == "gentle"
+        assert info["R"] == record["relative_coverage"][0]
+        _, other = env.reset(options={"trial": 4, "operator": "gentle"})
+        assert other["R"] != info["R"]
+        with pytest.raises(ValueError, match="unknown reset option 'trail'"):
+            env.reset(options={"trail": 3})
+    finally:
+        env.close()

@@ -44,6 +44,10 @@ from backends.sim.drag_result import APPROACH, DESCEND_AND_PRESS, DRAG, LIFT, RE
 from flatten import hal
 from flatten.timing import ARM_FREE_SPACE, ARM_NEAR_CLOTH, NEAR_TABLE_M, REACH_CHECKS, NoTimer, StageTimer
 
+# A return that ended within this of the observe configuration is the same posture (another
+# IK branch of the redundant arm lies radians away): it is snapped onto it.
+SNAP_TOLERANCE_RAD = 1e-4
+
 StepHook = Callable[[float, np.ndarray, np.ndarray], None]
 
 
@@ -184,10 +188,13 @@ class ImpedanceArm(hal.Arm):
         self.step(max(1, round(duration / self.dt)))
 
     def reset(self, q: np.ndarray | None = None) -> None:
-        """Teleport the arm to q (default: the observe configuration), at rest."""
+        """Teleport the arm to q (default: the observe configuration), at rest, its step count
+        back to 0: the cloth's hooks then fall on the same steps of every trial, so a trial
+        does not depend on what the workcell did before it."""
         q = self.observe_configuration() if q is None else np.asarray(q, float)
         self.set_joint_state(q)
         self._hold_at(q)
+        self.steps = 0
 
     def _hold_at(self, q: np.ndarray) -> None:
         """Hold the Cartesian target where the joints `q` put the tool, at rest, the null-space
@@ -390,6 +397,7 @@ class ImpedanceArm(hal.Arm):
         in joint space to the observe configuration; still off is a BackendError."""
         error = self.move_to(self.observe_pose())
         if self.observe_pose_error() is None:
+            self._snap_to_observe()
             return error
         self.move_joints(self.observe_configuration())
         error = self.move_to(self.observe_pose())
@@ -397,6 +405,17 @@ class ImpedanceArm(hal.Arm):
         if off is not None:
             raise hal.BackendError(f"the arm did not get back to the observe pose: {off}")
         return error
+
+    def _snap_to_observe(self) -> None:
+        """A kinematic return ends on the observe configuration itself, not on the last IK
+        solve of its path (which differs in the 7th digit with where the path began): every
+        capture is then taken from the same joints, and a reset repeats its images exactly."""
+        if self.config.free_space != "kinematic":
+            return
+        q = self.observe_configuration()
+        if float(np.abs(q - self.q()).max()) < SNAP_TOLERANCE_RAD:
+            self.set_joint_state(q)
+            self._hold_at(q)
 
     # --- press and drag -------------------------------------------------------------------
     def press_drag(self, start, direction, distance: float,

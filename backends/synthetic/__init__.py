@@ -22,7 +22,8 @@ def _workcell(config: Any, style: CrumpleStyle) -> Workcell:
     from backends.synthetic.workcell import SyntheticWorkcell
 
     return SyntheticWorkcell(size=config.size, seed=config.seed, gain=config.gain,
-                             wrinkled_scale=config.wrinkled_scale, mesh=config.mesh, mesh_n=config.mesh_n)
+                             wrinkled_scale=config.wrinkled_scale, mesh=config.mesh, mesh_n=config.mesh_n,
+                             style=style)
 
 
 SPEC = BackendSpec(

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from flatten.hal import Arm, Camera, DragResult, Frame, Intrinsics, OperatorSteps, SimulatorTruth, Workcell
+from flatten.operators import CrumpleStyle
 from flatten.synthetic import SyntheticScene, Wrinkles, render
 
 LOOK_DOWN = np.array([[0.0, -1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # camera z down, image u along -y
@@ -89,8 +90,9 @@ class SyntheticArm(Arm):
 class SyntheticOperator(OperatorSteps):
     """Lays the quadrilateral flat and shrinks it by a drawn share (step 3's wrinkles)."""
 
-    def __init__(self, state: SyntheticState, seed: int, wrinkled_scale: float) -> None:
+    def __init__(self, state: SyntheticState, seed: int, wrinkled_scale: float, style: CrumpleStyle) -> None:
         self.state, self.seed, self.wrinkled_scale = state, seed, wrinkled_scale
+        self.style = style  # (its name seeds a task; the drawn towel shrinks alike in every style)
 
     def make_flat(self) -> None:
         # a fresh start of the world, the camera's noise included: a trial depends only on the
@@ -143,7 +145,7 @@ class SyntheticWorkcell(Workcell):
     arm: SyntheticArm  # set in __init__ (no dataclass field: this class is no dataclass)
 
     def __init__(self, size: int = 240, seed: int = 0, gain: float = 0.45, wrinkled_scale: float = 0.8,
-                 mesh: bool = True, mesh_n: int = 6) -> None:
+                 mesh: bool = True, mesh_n: int = 6, style: CrumpleStyle | None = None) -> None:
         self.seed = seed
         self.state = SyntheticState(size=size, rng=np.random.default_rng(seed))
         self.gain = gain
@@ -152,7 +154,7 @@ class SyntheticWorkcell(Workcell):
         tool_T_cam[:3, 3] = (0.0, 0.05, 0.0)
         super().__init__(camera=SyntheticCamera(self.state, arm, tool_T_cam), arm=arm, tool_T_cam=tool_T_cam,
                          table_z=0.0, name="synthetic")
-        self._operator = SyntheticOperator(self.state, seed, wrinkled_scale)
+        self._operator = SyntheticOperator(self.state, seed, wrinkled_scale, style or CrumpleStyle(name="none"))
         self._truth = SyntheticTruth(self, mesh_n) if mesh else None
 
     @property
