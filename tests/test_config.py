@@ -89,3 +89,38 @@ def test_hydra_s_flags_and_their_values_are_not_overrides():
     assert first_job(["trial=range(2, 6)", "method=random,heuristic", "~seed", "+x=1,2"]) == [
         "trial=2", "method=random", "~seed", "+x=1"]
     assert first_job(["method=glob(*)"]) is None  # listed by Hydra's own loader: it checks those
+
+
+@pytest.mark.parametrize("override, message", [
+    ("+protocl.max_steps=3", "unknown key protocl.max_steps; did you mean protocol.max_steps?"),
+    ("protocl.max_steps=3", "unknown key protocl.max_steps; did you mean protocol.max_steps?"),
+    ("max_steps=3", "unknown key max_steps; did you mean protocol.max_steps?"),
+    ("tria=3", "unknown key tria; did you mean trial?"),
+    ("~sed", "unknown key sed; did you mean seed?"),
+    ("record.rerun_conect=true", "unknown key record.rerun_conect; did you mean record.rerun_connect?"),
+    ("+trial=3", "trial is in the config already; set it without +: trial=3"),
+    ("protocol.max_stepz=3", "unknown key protocol.max_stepz; did you mean protocol.max_steps? protocol takes: "),
+    ("backend.arm.observe_regionx=[0.5,0.6]", "unknown key backend.arm.observe_regionx; did you mean "
+                                              "backend.arm.observe_region_x? it takes: "),
+    ("perception.gabor.wavelenth=20", "unknown key perception.gabor.wavelenth; did you mean "
+                                      "perception.gabor.wavelength? perception.gabor takes: "),
+    ("backend.arm.observe_region_x=[0.5,0.6]", "backend.arm.observe_region_x is not in conf/backend/sapien.yaml, so "
+                                               "Hydra will not set it: add it with +backend.arm.observe_region_x=[0.5,0.6]"),
+    ("record.rerun_connect=9876", "record.rerun_connect must be host:port (127.0.0.1:9876), a rerun+http://HOST:PORT"
+                                  "/proxy URL, or true (this machine's default viewer), got 9876: a port alone? "),
+])
+def test_a_key_the_config_does_not_know_is_one_line_naming_the_nearest(override, message):
+    """Whatever the spelling (with "+", Hydra's own hint, too): the composed config's dotted keys,
+    or the typed check's list, give the key meant; nothing runs."""
+    with pytest.raises(UsageError) as err:
+        prevalidate([override])
+    assert str(err.value).startswith(message) and "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("argv", [["+backend.arm.observe_region_x=[0.5,0.6]"], ["backend.solver.resolution=20"],
+                                  ["backend.cloth_center_xy.0=0.45"], ["++trial=2"],
+                                  ["-m", "backend=synthetic", "method=random,heuristic", "trial=0,1"],
+                                  ["record.rerun_connect=rerun+http://10.0.0.2:9877/proxy"],
+                                  ["record.rerun_connect=viewer.lan:9876"], ["record.rerun_connect=true"]])
+def test_what_hydra_sets_passes(argv):
+    prevalidate(argv)

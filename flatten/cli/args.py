@@ -3,7 +3,8 @@ bench, report, export, train)."""
 
 from __future__ import annotations
 
-from typing import Any
+import re
+from typing import Any, NoReturn
 
 import yaml
 
@@ -35,3 +36,25 @@ def take_group(overrides: dict[str, Any], group: str) -> dict[str, Any]:
         if k.startswith(prefix):
             del overrides[k]
     return picked
+
+
+def help_requested(argv: list[str]) -> bool:
+    return any(a in ("-h", "--help") for a in argv)
+
+
+def help_text(doc: str | None) -> str:
+    """An entry point's --help from its module docstring: the commands its first paragraph
+    names in backticks as usage lines, what follows them there (after a colon), and the rest."""
+    head, _, rest = (doc or "").strip().partition("\n\n")
+    usages = [" ".join(u.split()) for u in re.findall(r"`([^`]+)`", head)]
+    lines = [("usage: " if i == 0 else "       ") + u for i, u in enumerate(usages)]
+    after = " ".join(re.sub(r"`[^`]+`", "", head).split())
+    if after.startswith(":"):
+        lines += ["", after[1:].strip()[:1].upper() + after[1:].strip()[1:]]
+    return "\n".join(lines + ["", rest.strip()] if rest.strip() else lines)
+
+
+def exit_with_help(doc: str | None) -> NoReturn:
+    """Print `help_text(doc)` on stdout and exit 0 (asking for help is no mistake)."""
+    print(help_text(doc), flush=True)
+    raise SystemExit(0)

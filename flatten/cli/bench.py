@@ -23,7 +23,7 @@ import sys
 from pathlib import Path
 
 from flatten.checked_dataclass import dataclass_from
-from flatten.cli.args import parse_overrides, take_group
+from flatten.cli.args import exit_with_help, help_requested, parse_overrides, take_group
 from flatten.errors import UsageError, fail
 from flatten.perception.gabor import GaborParams
 
@@ -87,6 +87,8 @@ def main(argv: list[str]):
 
 def command() -> None:
     """`python -m flatten.bench`: the result as JSON on stdout, a user's mistake as one line."""
+    if help_requested(sys.argv[1:]):
+        exit_with_help(__doc__)
     try:
         for row in main(sys.argv[1:]):
             print(json.dumps(row), flush=True)

@@ -19,7 +19,7 @@ import numpy as np
 
 from flatten.calibration import CalibrationError, CalibrationParams, Calibrator, Chessboard, plan_views, write_hand_eye
 from flatten.checked_dataclass import dataclass_from
-from flatten.cli.args import parse_overrides, take_group
+from flatten.cli.args import exit_with_help, help_requested, parse_overrides, take_group
 from flatten.config import CONF_DIR, check_choice, compose_trial
 from flatten.errors import UsageError, fail
 from flatten.geometry import invert, pixel_to_base, transform
@@ -96,6 +96,8 @@ def main(argv: list[str]) -> dict[str, Any]:
 
 def command() -> None:
     """`python -m flatten.calibrate`: the result as JSON on stdout, a user's mistake as one line."""
+    if help_requested(sys.argv[1:]):
+        exit_with_help(__doc__)
     try:
         print(json.dumps(main(sys.argv[1:])), flush=True)
     except (UsageError, CalibrationError) as err:

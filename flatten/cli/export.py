@@ -41,7 +41,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from flatten.cli.args import parse_overrides
+from flatten.cli.args import exit_with_help, help_requested, parse_overrides
 from flatten.dataset_columns import DEFAULT_TASK
 from flatten.errors import UsageError, fail
 from flatten.export.episodes import find_logs, load_episodes
@@ -118,6 +118,8 @@ def main(argv: list[str]) -> dict[str, Any]:
 
 def command() -> None:
     """`python -m flatten.export`: the summary as JSON on stdout, a user's mistake as one line."""
+    if help_requested(sys.argv[1:]):
+        exit_with_help(__doc__)
     try:
         summary = main(sys.argv[1:])
     except UsageError as err:

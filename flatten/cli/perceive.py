@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from flatten.checked_dataclass import dataclass_from
-from flatten.cli.args import parse_overrides, take_group
+from flatten.cli.args import exit_with_help, help_requested, parse_overrides, take_group
 from flatten.errors import UsageError, fail
 from flatten.overlay import draw_overlay
 from flatten.perception import NoClothError, center_of_mass
@@ -88,6 +88,8 @@ def main(argv: list[str]) -> dict:
 
 def command() -> None:
     """`python -m flatten.perceive`: the result as JSON on stdout, a user's mistake as one line."""
+    if help_requested(sys.argv[1:]):
+        exit_with_help(__doc__)
     try:
         print(json.dumps(main(sys.argv[1:])))
     except (UsageError, NoClothError) as err:

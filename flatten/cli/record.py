@@ -9,6 +9,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from flatten.cli.args import exit_with_help, help_requested
 from flatten.errors import UsageError, fail
 from flatten.record.mcap_log import read_mcap
 
@@ -31,6 +32,8 @@ def main(argv: list[str]) -> Iterator[dict[str, Any]]:
 
 def command() -> None:
     """`python -m flatten.record`: a line per file on stdout, a user's mistake as one line."""
+    if help_requested(sys.argv[1:]):
+        exit_with_help(__doc__)
     try:
         for summary in main(sys.argv[1:]):
             print(json.dumps(summary), flush=True)

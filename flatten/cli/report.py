@@ -1,6 +1,8 @@
 """`python -m flatten.report DIR... [out=DIR]`: the paper's comparison over a sweep.
 
-Reads every `results.json` under the DIRs and writes, into `out` (default: the first DIR):
+Reads every `results.json` under the DIRs, prints on a terminal the paper's table (per method:
+the trials, the success rate, the mean steps on the easy tasks, the hard ones and all, the mean
+final R) and writes, into `out` (default: the first DIR):
 
 - `report.md` and `report.csv`: per method (then per operator, then per method and
   operator) the number of easy and hard tasks, the average steps on each (with the 95 %
@@ -29,13 +31,13 @@ Reads every `results.json` under the DIRs and writes, into `out` (default: the f
   (a trial that stopped keeps its last R), and dotted, the mean of R / the share of the cloth
   in view where the trials have it.
 
-Trials stopped by an unstable simulation, a hardware fault or Ctrl-C (`stop_reason`
-sim_unstable: ..., hardware: ..., interrupted: ...) or a view that was not of the cloth
-(bad_view: ...) say nothing
-about the method: they are counted as `excluded` and left out of every figure. A file that
-cannot be read, is not a complete trial, or lacks a field is named in a warning and left
-out; the exit code is then 2 (after writing the report from the rest). No results at all:
-one line, exit 2.
+Trials stopped by an unstable simulation or a hardware fault (`stop_reason` sim_unstable: ...,
+hardware: ...) or a view that was not of the cloth (bad_view: ...) say nothing about the
+method: they are counted as `excluded` and left out of every figure. A trial stopped by
+Ctrl-C or SIGTERM (interrupted: ...) is not complete (`complete: false`; the same sweep run
+again redoes it). A file that cannot be read, is not a complete trial, or lacks a field is
+named in a warning and left out; the exit code is then 2 (after writing the report from the
+rest). No results at all: one line, exit 2.
 """
 
 from __future__ import annotations
@@ -45,8 +47,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from flatten.cli.args import parse_overrides
+from flatten.cli.args import exit_with_help, help_requested, parse_overrides
 from flatten.errors import UsageError, fail
+from flatten.report.table import terminal_table
 from flatten.report.write import write_report
 
 USAGE = "usage: python -m flatten.report DIR... [out=DIR]"
@@ -55,11 +58,16 @@ USAGE = "usage: python -m flatten.report DIR... [out=DIR]"
 def main(argv: list[str]) -> dict[str, Any]:
     """Write the report of the trials under the folders `argv` names; what the summary line says
     (bad_files: how many results.json were left out). A user's mistake is a UsageError."""
+    return report(argv)[0]
+
+
+def report(argv: list[str]) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """`main`'s summary, and the report's rows (flatten/report/table.py `table`)."""
     positional, options = parse_overrides(argv)
     unknown = sorted(set(options) - {"out"})
     if unknown:
         raise UsageError(f"unknown option {unknown[0]}; {USAGE}")
-    if not positional or any(a in ("-h", "--help") for a in positional):
+    if not positional:
         raise UsageError(USAGE)
     dirs = [Path(p) for p in positional]
     for d in dirs:
@@ -67,18 +75,24 @@ def main(argv: list[str]) -> dict[str, Any]:
             raise UsageError(f"{d} not found")
     out = Path(str(options.get("out") or dirs[0]))
     rows, bad = write_report(dirs, out, warn=lambda msg: print(msg, file=sys.stderr))
-    return {"trials": sum(r["trials"] + r["excluded"] for r in rows if r["group"] == "method"),
-            "methods": [r["method"] for r in rows if r["group"] == "method"], "bad_files": len(bad),
-            "report": str(out / "report.md")}
+    return ({"trials": sum(r["trials"] + r["excluded"] for r in rows if r["group"] == "method"),
+             "methods": [r["method"] for r in rows if r["group"] == "method"], "bad_files": len(bad),
+             "report": str(out / "report.md")}, rows)
 
 
 def command() -> None:
-    """`python -m flatten.report`: the summary as JSON on stdout, a user's mistake as one line;
+    """`python -m flatten.report`: on a terminal the paper's table (per method: trials, success,
+    steps on the easy and the hard tasks), then the summary as JSON on stdout (only the JSON
+    line where stdout is a pipe or a file: a program reads it); a user's mistake as one line;
     exit code 2 when a results.json was left out (the report is written from the rest)."""
+    if help_requested(sys.argv[1:]):
+        exit_with_help(__doc__)
     try:
-        summary = main(sys.argv[1:])
+        summary, rows = report(sys.argv[1:])
     except UsageError as err:
         fail(str(err))
+    if sys.stdout.isatty():
+        print(terminal_table(rows) + f"\n(report.md has the rest: {summary['report']})\n", flush=True)
     print(json.dumps(summary), flush=True)
     if summary["bad_files"]:
         raise SystemExit(2)

@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from flatten.cli.args import parse_overrides
+from flatten.cli.args import exit_with_help, help_requested, parse_overrides
 from flatten.errors import UsageError, fail
 
 if TYPE_CHECKING:  # (torch is imported when training starts: a usage error needs none)
@@ -226,6 +226,8 @@ def run(samples: Samples, out: Path, net_cfg: NetConfig, settings: TrainSettings
 
 def command() -> None:
     """`python -m flatten.train`: the result as JSON on stdout, a user's mistake as one line."""
+    if help_requested(sys.argv[1:]):
+        exit_with_help(__doc__)
     try:
         print(json.dumps(main(sys.argv[1:])), flush=True)
     except UsageError as err:

@@ -60,14 +60,29 @@ class Samples:
 
 
 @dataclass
-class _Raw:
-    images: list[np.ndarray]
-    actions: np.ndarray  # (n, >= 4): u, v, du, dv picked by name
-    rewards: np.ndarray
-    episode_of: np.ndarray  # (n,) episode index within the dataset
-    episodes: list[dict[str, Any]]
-    fmt: str
-    ident: str
+class Demonstrations:
+    """Every decision of one export of `python -m flatten.export`, in order (`read_dataset`)."""
+
+    images: list[np.ndarray]  # (H, W, 3) uint8: the image each decision was made on
+    actions: np.ndarray  # (n, 4) float: u, v (the press point, pixels), du, dv (the drag's direction in the image)
+    rewards: np.ndarray  # (n,) the change of R each drag made (nan where the dataset has none)
+    episode_of: np.ndarray  # (n,) int: the index into `episodes` of each decision's trial
+    episodes: list[dict[str, Any]]  # one dict a trial: episode, frames, and what the export kept of it
+    format: str  # "lerobot" or "hdf5"
+    content_id: str  # a short digest of the dataset's tables (not of its video)
+
+    def __len__(self) -> int:
+        return len(self.images)
+
+    @property
+    def pixels(self) -> np.ndarray:
+        """(n, 2) the press points (u, v), pixels."""
+        return self.actions[:, :2]
+
+    @property
+    def directions(self) -> np.ndarray:
+        """(n, 2) the drags' directions (du, dv) in the image (u right, v down)."""
+        return self.actions[:, 2:4]
 
 
 def load_samples(paths: Sequence[Path], size: int, segment: SegmentParams | None = None,
@@ -82,7 +97,7 @@ def load_samples(paths: Sequence[Path], size: int, segment: SegmentParams | None
         raw = read_dataset(Path(path), reward)
         base = len(episodes)
         episodes += [ep | {"dataset": str(path)} for ep in raw.episodes]
-        datasets.append({"path": str(path), "format": raw.fmt, "id": raw.ident, "episodes": len(raw.episodes),
+        datasets.append({"path": str(path), "format": raw.format, "id": raw.content_id, "episodes": len(raw.episodes),
                          "frames": len(raw.images)})
         names = raw.actions
         for i, rgb in enumerate(raw.images):
@@ -111,7 +126,11 @@ def load_samples(paths: Sequence[Path], size: int, segment: SegmentParams | None
                    episodes=episodes, datasets=datasets)
 
 
-def read_dataset(path: Path, reward: str = "camera") -> _Raw:
+def read_dataset(path: Path | str, reward: str = "camera") -> Demonstrations:
+    """An export of `python -m flatten.export` (a LeRobot v3.0 directory or a robomimic HDF5
+    file) as named arrays; `reward="cloth"` reads the whole simulated cloth's change of R
+    instead of the camera's. A file that is neither is one DatasetError naming it."""
+    path = Path(path)
     if reward not in REWARDS:
         raise DatasetError(f"reward must be one of {', '.join(REWARDS)}, got {reward!r}")
     if not path.exists():
@@ -143,7 +162,7 @@ def _action_columns(names: list[str] | None, width: int, where: Path) -> list[in
     return [names.index(n) for n in NEEDED_ACTIONS]
 
 
-def _read_lerobot(root: Path, reward_key: str) -> _Raw:
+def _read_lerobot(root: Path, reward_key: str) -> Demonstrations:
     import pyarrow.parquet as pq
 
     info_path = root / "meta" / "info.json"
@@ -201,7 +220,7 @@ def _read_lerobot(root: Path, reward_key: str) -> _Raw:
     if any(im is None for im in images):
         raise DatasetError(f"{root}: some frames belong to no episode of meta/episodes")
     ident = _digest([info_path, *data_files, *episode_files])
-    return _Raw(images, actions, rewards, episode_index, episodes, "lerobot", ident)
+    return Demonstrations(images, actions, rewards, episode_index, episodes, "lerobot", ident)
 
 
 def _decode_video(path: Path) -> list[np.ndarray]:
@@ -216,7 +235,7 @@ def _decode_video(path: Path) -> list[np.ndarray]:
         raise DatasetError(f"{path}: cannot decode it ({err})") from None
 
 
-def _read_hdf5(path: Path, reward_key: str) -> _Raw:
+def _read_hdf5(path: Path, reward_key: str) -> Demonstrations:
     import h5py
 
     try:
@@ -249,5 +268,5 @@ def _read_hdf5(path: Path, reward_key: str) -> _Raw:
             episodes.append({"episode": k, "frames": len(acts)} | {a: str(g.attrs[a]) for a in EPISODE_KEYS if a in g.attrs})
     if not images:
         raise DatasetError(f"{path}: holds no demonstration")
-    return _Raw(images, np.concatenate(actions), np.concatenate(rewards), np.asarray(episode_of), episodes, "hdf5",
+    return Demonstrations(images, np.concatenate(actions), np.concatenate(rewards), np.asarray(episode_of), episodes, "hdf5",
                 _digest([path]))

@@ -14,7 +14,11 @@ and flushes it), so a killed process loses at most the step in flight.
 
 from __future__ import annotations
 
+import signal
+import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -137,17 +141,19 @@ class Recorder:
 
     # --- end ---------------------------------------------------------------------------
     def close(self, result: dict[str, Any] | None = None, error: str | None = None) -> None:
-        """Write the outcome (or the error that ended the trial) and finish the files."""
+        """Write the outcome (or the error that ended the trial) and finish the files (a
+        Ctrl-C meanwhile waits until they are whole)."""
         if self._closed:
             return
         self._closed = True
         errors = []
         stats = {f"{k}_s": round(v, 6) for k, v in self.timing_s.items()} | {"captures": self._count}
-        for sink in self.sinks:
-            try:
-                sink.close(result, error, stats)
-            except Exception as err:  # one sink failing must not lose the other's file
-                errors.append(f"{type(sink).__name__}: {err}")
+        with uninterrupted():
+            for sink in self.sinks:
+                try:
+                    sink.close(result, error, stats)
+                except Exception as err:  # one sink failing must not lose the other's file
+                    errors.append(f"{type(sink).__name__}: {err}")
         if errors:
             raise RuntimeError("recording could not be finished: " + "; ".join(errors))
 
@@ -176,18 +182,62 @@ class Recorder:
 
 
 class Observers:
-    """Fan one procedure's callbacks out to several observers (the step strip, a recorder)."""
+    """Fan one procedure's callbacks out to several observers (the step strip, a recorder),
+    each call `uninterrupted`: a Ctrl-C lands between the observers' writes, not inside one."""
 
     def __init__(self, *observers: Any) -> None:
         self.observers = [o for o in observers if o is not None]
 
     def on_frame(self, step: int, stage: str, frame: Frame, mask: np.ndarray) -> None:
-        for o in self.observers:
-            o.on_frame(step, stage, frame, mask)
+        with uninterrupted():
+            for o in self.observers:
+                o.on_frame(step, stage, frame, mask)
 
     def on_action(self, step: int, decided_on: Frame, action: Action, record: StepRecord) -> None:
-        for o in self.observers:
-            o.on_action(step, decided_on, action, record)
+        with uninterrupted():
+            for o in self.observers:
+                o.on_action(step, decided_on, action, record)
+
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_held: list[int] = []  # the signals that came during the outermost `uninterrupted`, in order
+_depth = 0
+
+
+@contextmanager
+def uninterrupted() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM (where Python handles them: Ctrl-C's KeyboardInterrupt, a handler
+    of the entry point's) until the block ends, then hand them to their handlers. A signal's
+    KeyboardInterrupt raised half-way through a file's write (an MCAP chunk, a video packet)
+    would leave a file its reader refuses; raised after it, the procedure's stop finds every
+    file whole. Off the main thread (where Python runs no handler) it does nothing."""
+    global _depth
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    if _depth:  # inside another: that one hands them on
+        _depth += 1
+        try:
+            yield
+        finally:
+            _depth -= 1
+        return
+    handlers: dict[int, Any] = {int(s): signal.getsignal(s) for s in STOP_SIGNALS}
+    held = [s for s, h in handlers.items() if callable(h)]
+    for s in held:
+        signal.signal(s, lambda signum, frame: _held.append(signum))
+    _depth = 1
+    try:
+        yield
+    finally:
+        _depth = 0
+        for s in held:
+            signal.signal(s, handlers[s])
+        came, _held[:] = list(_held), []
+        for signum in came[:1]:  # (the first: its handler ends the block's caller)
+            handler = handlers[signum]
+            if callable(handler):
+                handler(signum, None)
 
 
 # --- helpers ------------------------------------------------------------------------------
@@ -236,4 +286,4 @@ def wrinkle_map_dict(wm: Any) -> dict[str, Any]:
     }
 
 
-__all__ = ["Observers", "Recorder", "Overlays", "decode_jpeg", "encode_jpeg", "wrinkle_map_dict"]
+__all__ = ["Observers", "Recorder", "Overlays", "decode_jpeg", "encode_jpeg", "uninterrupted", "wrinkle_map_dict"]

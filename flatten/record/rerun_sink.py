@@ -24,9 +24,11 @@ state s and what the policy chose on it.
 
 from __future__ import annotations
 
+import socket
 import sys
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlsplit
 
 import cv2
 import numpy as np
@@ -37,6 +39,21 @@ import yaml
 from flatten.record.events import Capture, Decision
 
 ARROW_LENGTH_PX = 90.0
+VIEWER_TIMEOUT_S = 1.0  # to find whether a viewer listens; Rerun's own wait is 5 s, with ERROR lines
+
+
+def viewer_unreachable(url: str, timeout_s: float = VIEWER_TIMEOUT_S) -> str | None:
+    """Why nothing takes a TCP connection at the viewer's address `url`, or None when something
+    does. (Rerun's gRPC sink connects in the background and, finding no viewer, logs its own
+    ERROR lines and holds the process 5 s at exit.)"""
+    parts = urlsplit(url)
+    host = parts.hostname or "127.0.0.1"
+    port = parts.port or (443 if parts.scheme == "rerun+https" else 9876)
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s):
+            return None
+    except OSError as err:
+        return err.strerror or type(err).__name__
 
 
 def blueprint() -> rrb.Blueprint:
@@ -74,6 +91,13 @@ class RerunSink:
             name += f"_t{meta['trial']}"
         self.rec = rec = rr.RecordingStream("flatten", recording_id=None)
         sinks: list[Any] = [rr.FileSink(str(self.path))]
+        if self.connect:
+            problem = viewer_unreachable(self.connect)
+            if problem:
+                address = urlsplit(self.connect).netloc
+                print(f"warning: no Rerun viewer at {address} ({problem}); the trial goes on, recorded to "
+                      f"{self.path.name} only", file=sys.stderr, flush=True)
+                self.connect = None
         if self.connect:
             sinks.append(rr.GrpcSink(self.connect))
         rec.set_sinks(*sinks, default_blueprint=blueprint())

@@ -126,7 +126,10 @@ def load_trial(path: Path) -> LoadedTrial:
         raise ValueError(f"not valid JSON ({err})") from None
     if not isinstance(data, dict):
         raise ValueError("not a JSON object")
-    if data.get("complete") is not True:
+    # an interrupted trial is written whole but not complete (a resumed sweep runs it again):
+    # the report counts it among the excluded
+    interrupted = str(data.get("stop_reason", "")).startswith("interrupted")
+    if data.get("complete") is not True and not interrupted:
         raise ValueError("not a complete trial (no \"complete\": true)")
     missing = [k for k in REQUIRED if k not in data]
     if missing:

@@ -209,3 +209,36 @@ def to_markdown(rows: list[dict[str, Any]], trials: list[LoadedTrial], bad: list
     lines += paired_markdown(paired)
     lines += ["", "![steps](steps_histogram.png)", "", "![coverage](coverage_per_step.png)", ""]
     return "\n".join(lines)
+
+
+def aligned(headers: Sequence[str], rows: Sequence[Sequence[Any]], numeric: Sequence[bool] | None = None) -> str:
+    """A Markdown table padded into columns, for a terminal (and a .md file alike): numeric
+    columns right-aligned."""
+    cells = [[str(h) for h in headers]] + [[_md(v) if isinstance(v, float) else str(v) for v in r] for r in rows]
+    numeric = list(numeric) if numeric is not None else [False] * len(headers)
+    widths = [max(len(r[i]) for r in cells) for i in range(len(headers))]
+
+    def line(r: list[str]) -> str:
+        return "| " + " | ".join(c.rjust(w) if num else c.ljust(w) for c, w, num in zip(r, widths, numeric)) + " |"
+
+    rule = "|" + "|".join(("-" * (w + 1) + ":") if num else ("-" * (w + 2)) for w, num in zip(widths, numeric)) + "|"
+    return "\n".join([line(cells[0]), rule] + [line(r) for r in cells[1:]])
+
+
+def terminal_table(rows: list[dict[str, Any]]) -> str:
+    """The paper's table, per method: the trials, the success rate, and the mean steps (± the
+    95 % interval) on the easy tasks, the hard ones and all (a trial that never got flat counts
+    the protocol's maximum), and the mean final R (and the trials excluded, where there are);
+    report.md has the rest."""
+    shown = [r for r in rows if r["group"] == "method"]
+    excluded = any(r["excluded"] for r in shown)
+    body = []
+    for r in shown:
+        success = f"{100 * r['success_rate']:.0f} %" if r["success_rate"] is not None else "–"
+        body.append([r["method"], r["trials"], success, r["easy"],
+                     _with_ci(r["easy_steps_mean"], r["easy_steps_ci95"], 1), r["hard"],
+                     _with_ci(r["hard_steps_mean"], r["hard_steps_ci95"], 1),
+                     _with_ci(r["steps_mean"], r["steps_ci95"], 1), _md(r["final_R_mean"], 4)]
+                    + ([r["excluded"]] if excluded else []))
+    headers = ["method", "trials", "success", "easy", "steps (easy)", "hard", "steps (hard)", "steps (all)", "final R"]
+    return aligned(headers + (["excluded"] if excluded else []), body, [False] + [True] * (len(headers) - 1 + excluded))

@@ -262,3 +262,35 @@ def test_the_whole_cloths_change_of_r_comes_from_the_results_beside_each_log(tmp
     done = export(tmp_path / "a", f"out={tmp_path / 'other'}")
     assert done.returncode == 0, done.stderr
     assert "next.cloth_reward" not in pq.read_table(tmp_path / "other/data/chunk-000/file-000.parquet").column_names
+
+
+def readme_snippet(name: str) -> str:
+    """The Python block after `<!-- snippet: NAME -->` in README.md."""
+    text = (REPO / "README.md").read_text()
+    after = text.split(f"<!-- snippet: {name} -->", 1)[1]
+    return after.split("```python\n", 1)[1].split("```", 1)[0]
+
+
+def test_the_readmes_snippet_loads_an_export_with_the_projects_reader(dataset):
+    """The README's snippet, on an export (the path its one change): named arrays, a row a
+    decision, as the export wrote them."""
+    out, _ = dataset
+    code = readme_snippet("export-flatten").replace('"datasets/flatten"', repr(str(out)))
+    scope: dict = {}
+    exec(compile(code, "README.md", "exec"), scope)
+    demos = scope["demos"]
+    assert len(demos) == len(demos.pixels) == len(demos.rewards) > 0 and demos.format == "lerobot"
+    assert scope["image"].dtype == np.uint8 and scope["image"].ndim == 3
+    assert np.allclose(np.hypot(*scope["drag"]), 1.0, atol=1e-3)  # a unit drag direction in the image
+
+
+@pytest.mark.lerobot
+def test_the_readmes_snippet_loads_an_export_with_lerobots_own_dataset(dataset):
+    python = lerobot_env()
+    out, _ = dataset
+    code = readme_snippet("export-lerobot").replace('"datasets/flatten"', repr(str(out)))
+    code += "\nimport json; print(json.dumps([list(image.shape), list(action.shape), float(gain)]))\n"
+    done = subprocess.run([str(python), "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    image_shape, action_shape, _ = json.loads(done.stdout.strip().splitlines()[-1])
+    assert len(image_shape) == 3 and image_shape[0] == 3 and action_shape[0] >= 4

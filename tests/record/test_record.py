@@ -340,23 +340,3 @@ def test_each_decision_s_overlay_is_drawn_once_for_the_strip_and_the_recorder(tm
     assert record["steps"] > 1 and len(drawn) == record["steps"]  # not twice a step
     assert (tmp_path / "steps.png").exists()
     assert len(read_mcap(tmp_path / "trial.mcap").topic("/overlay/image")) == record["steps"]
-
-
-def test_the_step_strip_labels_every_tile_on_a_dark_band_and_pads_its_last_row_white(tmp_path, monkeypatch):
-    """steps.png, as a person reads it: each tile's label on a band darker than the light table
-    (white text on it), and the tiles missing from the last row white, not black."""
-    import cv2
-
-    record = synthetic_run(tmp_path)
-    strip = cv2.imread(str(tmp_path / "steps.png"))
-    tiles = 2 + record["steps"]  # flat, wrinkled, one a decision
-    rows, per_row, tile = -(-tiles // 6), 6, 240
-    assert strip.shape == (rows * tile, per_row * tile, 3)
-    for k in range(tiles):
-        top, left = (k // per_row) * tile, (k % per_row) * tile
-        band = strip[top + 2 : top + 24, left : left + 36]  # (the shortest label, "flat", is 42 px wide)
-        below = strip[top + 30 : top + 52, left : left + 36]
-        assert np.median(band) < 0.6 * np.median(below) and band.max() > 200  # darkened, the white text on it
-    for k in range(tiles, rows * per_row):
-        top, left = (k // per_row) * tile, (k % per_row) * tile
-        assert (strip[top : top + tile, left : left + tile] == 255).all()

@@ -180,6 +180,22 @@ def test_a_trial_that_never_got_flat_counts_the_protocol_maximum(tmp_path):
     assert row(table(trials), "method", "heuristic", "all")["steps_mean"] == pytest.approx(11.5)
 
 
+def test_an_interrupted_trial_is_counted_excluded_and_a_half_written_one_is_named(tmp_path):
+    """A trial stopped by Ctrl-C or SIGTERM writes its results.json whole with complete: false
+    (so a resumed sweep runs it again): the report counts it among the excluded; one without
+    complete: true that was not interrupted is named and left out."""
+    for trial, stop, complete in ((0, "flat", True), (1, "interrupted: SIGTERM", False), (2, "flat", False)):
+        d = tmp_path / f"trial_{trial}"
+        d.mkdir()
+        (d / "results.json").write_text(json.dumps({
+            "backend": "synthetic", "method": "random", "operator": "gentle", "trial": trial, "steps": 1,
+            "success": stop == "flat", "stop_reason": stop, "relative_coverage": [0.9, 0.995],
+            "complete": complete, "config": {"protocol": {"name": "paper", "max_steps": 20}}}))
+    trials, bad = load_all([tmp_path])
+    assert [(t.trial, t.excluded) for t in trials] == [(0, False), (1, True)]
+    assert [p.parent.name for p, _ in bad] == ["trial_2"]
+
+
 def test_steps_to_gym_cloths_092_beside_the_papers_099(sweep):
     trials, _ = load_all([sweep])
     by = {(t.method, t.operator, t.trial): t for t in trials}
