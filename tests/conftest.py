@@ -15,10 +15,10 @@ def rng() -> np.random.Generator:
 
 
 def synthetic_run(out: Path, *overrides: str) -> dict:
-    """`flatten.cli.run.run_job` of a quick random trial on the synthetic backend (milliseconds:
+    """`flatten.job.run_job` of a quick random trial on the synthetic backend (milliseconds:
     no simulator starts), with `overrides`."""
-    from flatten.cli.run import run_job
     from flatten.config import compose_config
+    from flatten.job import run_job
 
     cfg = compose_config(["backend=synthetic", "method=random", "protocol=quick", "record.rerun=false",
                           "record.mcap=false", *overrides])

@@ -102,16 +102,17 @@ def test_an_unreachable_viewer_is_one_warning_and_the_trial_goes_on(tmp_path):
 @pytest.fixture
 def strips(monkeypatch):
     """The StepStrip of every run_job, kept."""
-    import flatten.cli.run
+    import flatten.job
+    import flatten.record.pictures
 
     made = []
 
-    class Kept(flatten.cli.run.StepStrip):
+    class Kept(flatten.record.pictures.StepStrip):
         def __init__(self, *args, **kwargs):
             super().__init__(*args, **kwargs)
             made.append(self)
 
-    monkeypatch.setattr(flatten.cli.run, "StepStrip", Kept)
+    monkeypatch.setattr(flatten.job, "StepStrip", Kept)
     return made
 
 
@@ -274,8 +275,8 @@ def test_a_sweep_ends_with_its_table_and_the_report_prints_the_papers(tmp_path):
 def test_a_stopped_trial_writes_whole_files_that_say_it_is_not_complete(tmp_path, signum, code, reason, delay):
     from rerun.chunk import RrdReader
 
-    from flatten.cli.run import finished_record
     from flatten.config import compose_config
+    from flatten.job import finished_record
 
     out = tmp_path / "run"
     overrides = [*SYNTHETIC, "protocol.max_steps=200", "protocol.stop_at_flat=false"]

@@ -121,12 +121,20 @@ def owner(module: str) -> str:
     return ".".join(module.split(".")[:2])
 
 
+def is_entry_point(module: str) -> bool:
+    """flatten/cli/ and the `python -m` names that call it (flatten/run.py, flatten/report/__main__.py, ...)."""
+    return (module == "flatten.cli" or module.startswith("flatten.cli.") or module.endswith(".__main__")
+            or module in {f"flatten.{name}" for name in ("run", "perceive", "calibrate", "bench", "train")})
+
+
 def layer_violations(graph: dict[str, set[tuple[str, int]]]) -> list[str]:
     found = []
     for module, deps in sorted(graph.items()):
         for dep, line in sorted(deps):
             where = f"{module} (line {line}) imports {dep}"
-            if module.startswith("flatten") and dep.startswith("backends"):
+            if module.startswith("flatten") and not is_entry_point(module) and is_entry_point(dep):
+                found.append(f"{where}: the framework imports no entry point (flatten/cli/ imports the framework)")
+            elif module.startswith("flatten") and dep.startswith("backends"):
                 found.append(f"{where}: the framework imports no backend (find them through flatten.backends)")
             elif module.startswith("backends.real") and owner(dep) in SIMULATORS_KIT:
                 found.append(f"{where}: the real cell imports the Panda kit (backends.panda), never the simulators'")
@@ -152,6 +160,9 @@ def test_the_check_finds_a_framework_import_of_a_backend_and_a_circle(tmp_path):
 
     write("flatten/__init__.py", "")
     write("flatten/env.py", "def make():\n    from backends.sapien import workcell\n")
+    write("flatten/cli/__init__.py", "")
+    write("flatten/cli/run.py", "from flatten import env\n")
+    write("flatten/bench_helpers.py", "from flatten.cli.run import main\n")
     write("flatten/policies/__init__.py", "from .learned import Net\n")
     write("flatten/policies/learned.py", "import importlib\nimportlib.import_module('flatten.record')\n")
     write("flatten/record/__init__.py", "from flatten.policies.base import Action\n")
@@ -168,6 +179,8 @@ def test_the_check_finds_a_framework_import_of_a_backend_and_a_circle(tmp_path):
     graph = import_graph(tmp_path)
     problems = layer_violations(graph)
     assert any(p.startswith("flatten.env (line 2) imports backends.sapien") for p in problems)
+    assert any(p.startswith("flatten.bench_helpers (line 1) imports flatten.cli.run") for p in problems)
+    assert not any(p.startswith("flatten.cli.run") for p in problems)
     assert any(p.startswith("backends.real.arm (line 1) imports backends.sim") for p in problems)
     assert any(p.startswith("backends.sapien.workcell (line 1) imports backends.pybullet") for p in problems)
     # flatten.policies -> .learned -> (importlib) flatten.record -> flatten.policies (the parent of .base)

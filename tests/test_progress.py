@@ -14,6 +14,7 @@ import pytest
 from conftest import synthetic_run
 
 import flatten.cli.run
+import flatten.job
 from flatten.progress import ProgressLines, format_r
 from flatten.trial import StepRecord
 
@@ -59,12 +60,12 @@ def test_the_step_lines_near_the_threshold_say_what_the_record_says():
     lines = ProgressLines("m o t0", 3, stream=out)
     flat = np.zeros((10, 10), bool)
     flat[:5] = True
-    lines.on_frame(0, "flat", None, flat)  # type: ignore[arg-type]
+    lines.on_frame(0, "flat", None, flat)
     wrinkled = flat.copy()
     wrinkled[:, :1] = False  # R 0.9
-    lines.on_frame(0, "wrinkled", None, wrinkled)  # type: ignore[arg-type]
+    lines.on_frame(0, "wrinkled", None, wrinkled)
     for k, r in enumerate((0.98849, 0.98999, 0.990004), start=1):
-        lines.on_action(k, None, None, step_record(k, r))  # type: ignore[arg-type]
+        lines.on_action(k, None, None, step_record(k, r))
     text = [re.sub(r" \(\d+\.\d s\)$", "", line.split("] ", 1)[1]).split(", pressed")[0]
             for line in out.getvalue().splitlines()]
     assert text[1:] == ["wrinkled: R 0.9000", "step 1/3: R 0.9885 (+0.0885)", "step 2/3: R 0.98999 (+0.00149)",
@@ -88,4 +89,4 @@ def test_verbose_false_prints_nothing_but_the_record_is_the_same(tmp_path, monke
     loud = synthetic_run(tmp_path / "loud")
     assert quiet["relative_coverage"] == loud["relative_coverage"] and quiet["actions"] == loud["actions"]
     stored = json.loads((tmp_path / "quiet" / "results.json").read_text())
-    assert flatten.cli.run.comparable_config(stored["config"]) == flatten.cli.run.comparable_config(loud["config"])
+    assert flatten.job.comparable_config(stored["config"]) == flatten.job.comparable_config(loud["config"])

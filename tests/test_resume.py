@@ -11,8 +11,8 @@ import pytest
 from conftest import REPO
 from hydra import compose, initialize_config_dir
 
-from flatten.cli.run import comparable_config, finished_record
 from flatten.config import CONF_DIR
+from flatten.job import comparable_config, finished_record
 
 FAST = ["protocol=quick", "protocol.max_steps=1", "operator=gentle", "backend.solver.resolution=20",
         "backend.scene.width=360", "backend.scene.height=360", "record.rerun=false"]

@@ -29,9 +29,9 @@ from scipy.spatial.transform import Rotation
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
-from flatten.cli.run import write_json_atomic
 from flatten.errors import UsageError, fail
 from flatten.hal import Intrinsics
+from flatten.job import write_json_atomic
 from flatten.metrics import share_in_view, top_down_area
 from flatten.provenance import git_state
 from flatten.record import read_mcap

@@ -22,8 +22,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 import backends.sapien.workcell as sapien_workcell  # noqa: E402
-from flatten.cli.run import check_run_keys, run_job  # noqa: E402
 from flatten.config import compose_trial  # noqa: E402
+from flatten.job import check_run_keys, run_job  # noqa: E402
 from flatten.provenance import git_state  # noqa: E402
 
 PHASES = {-1: "outside a press", 0: "approach", 1: "descent and press", 2: "drag and hold", 3: "lift", 4: "return"}

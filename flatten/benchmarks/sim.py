@@ -13,8 +13,8 @@ from flatten.errors import UsageError
 def bench_sim(argv: list[str]):
     """Backend figures, then one protocol=quick trial timed end to end."""
     from flatten.backends import bench_backend
-    from flatten.cli.run import run_job
     from flatten.config import compose_trial
+    from flatten.job import run_job
 
     options = dict(arg.split("=", 1) for arg in argv if arg.split("=", 1)[0] in ("seconds", "trial"))
     hydra_args = [arg for arg in argv if arg.split("=", 1)[0] not in ("seconds", "trial")]

@@ -18,8 +18,8 @@ from typing import Any
 
 def bench_trial(argv: list[str]) -> Iterator[dict[str, Any]]:
     from flatten.benchmarks.stage_clock import StageClock
-    from flatten.cli.run import check_run_keys, run_job
     from flatten.config import compose_trial
+    from flatten.job import check_run_keys, run_job
     from flatten.provenance import git_state
 
     cfg, spec = compose_trial(list(argv))

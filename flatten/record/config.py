@@ -23,7 +23,7 @@ class RecordConfig:
     jpeg_quality: of the camera and overlay images in both files; depth: also record the
     depth image (16-bit millimetres, about 1 MB a capture); mesh: the cloth mesh where the
     backend has one (simulation); video: write trial.mp4, every capture in order with the
-    decision drawn on those decided on (the entry point writes it: flatten/cli/trial_pictures.py)."""
+    decision drawn on those decided on (the entry point writes it: flatten/record/pictures.py)."""
 
     rerun: bool = True
     mcap: bool = True

@@ -27,6 +27,7 @@ pytestmark = pytest.mark.xdist_group("franky-sim")
 from hydra import compose, initialize_config_dir
 
 import flatten.cli.run
+import flatten.job
 from backends.panda import robot_model
 from backends.panda.kinematics import ArmModel
 from backends.real.camera import RealSenseCamera, intrinsics_from_realsense
@@ -491,7 +492,7 @@ def test_reflexes_are_recovered_and_lost_connections_end_the_trial(error, kind, 
 def test_a_quick_trial_runs_through_franky_and_pyrealsense2(sim, recording, hand_eye, tmp_path, monkeypatch):
     spy = CellSpy(monkeypatch)
     t0 = time.perf_counter()
-    record = flatten.cli.run.run_job(compose_config(*real_overrides(sim.host, recording, hand_eye)), tmp_path)
+    record = flatten.job.run_job(compose_config(*real_overrides(sim.host, recording, hand_eye)), tmp_path)
     wall = time.perf_counter() - t0
     on_disk = json.loads((tmp_path / "results.json").read_text())
     assert on_disk["stop_reason"] == record["stop_reason"] == "max_steps", record["stop_reason"]
@@ -583,7 +584,7 @@ def test_out_of_envelope_commands_are_refused_and_nothing_moves(sim, recording):
 def test_calibration_ground_truth_is_refused_without_a_nominal_mounting(sim, recording, tmp_path, monkeypatch):
     spy = CellSpy(monkeypatch)
     with pytest.raises(UsageError) as err:
-        flatten.cli.run.run_job(compose_config(*real_overrides(sim.host, recording)), tmp_path)
+        flatten.job.run_job(compose_config(*real_overrides(sim.host, recording)), tmp_path)
     assert str(err.value) == NO_CALIBRATION and "\n" not in NO_CALIBRATION
     assert spy.cell.arm.log == [] and spy.cell.console.prompts == []  # before any prompt or motion
     assert not (tmp_path / "results.json").exists()
@@ -592,7 +593,7 @@ def test_calibration_ground_truth_is_refused_without_a_nominal_mounting(sim, rec
 def test_dry_run_runs_everything_but_motion(sim, recording, hand_eye, tmp_path, monkeypatch):
     q0 = home_first(sim.host, recording)
     spy = CellSpy(monkeypatch)
-    record = flatten.cli.run.run_job(compose_config(*real_overrides(sim.host, recording, hand_eye),
+    record = flatten.job.run_job(compose_config(*real_overrides(sim.host, recording, hand_eye),
                                                 "backend.dry_run=true"), tmp_path)
     assert record["stop_reason"] == "max_steps" and record["steps"] == 3
     log = spy.cell.arm.log
@@ -649,7 +650,7 @@ def test_ctrl_c_stops_the_arm_and_keeps_the_trial(sim, recording, hand_eye, tmp_
         cell.arm.press_drag = interrupted
 
     spy = CellSpy(monkeypatch, on_make)
-    record = flatten.cli.run.run_job(compose_config(*real_overrides(sim.host, recording, hand_eye)), tmp_path)
+    record = flatten.job.run_job(compose_config(*real_overrides(sim.host, recording, hand_eye)), tmp_path)
     on_disk = json.loads((tmp_path / "results.json").read_text())
     print("stop_reason:", on_disk["stop_reason"])
     assert "Ctrl-C" in on_disk["stop_reason"] and record["steps"] == 0 and on_disk["coverage"]
@@ -678,7 +679,7 @@ def test_a_dropped_connection_ends_the_trial_with_a_clear_reason(own_sim, record
         cell.arm.press_drag = kill_on_second
 
     spy = CellSpy(monkeypatch, on_make)
-    record = flatten.cli.run.run_job(compose_config(*real_overrides(own_sim.host, recording, hand_eye)), tmp_path)
+    record = flatten.job.run_job(compose_config(*real_overrides(own_sim.host, recording, hand_eye)), tmp_path)
     on_disk = json.loads((tmp_path / "results.json").read_text())
     print("stop_reason:", on_disk["stop_reason"])
     assert "connection to the robot lost" in on_disk["stop_reason"], on_disk["stop_reason"]
@@ -702,7 +703,7 @@ def test_a_connection_lost_while_homing_is_a_clear_one_line_error(own_sim, recor
 
     CellSpy(monkeypatch, on_make)
     cfg = compose_config(*real_overrides(own_sim.host, recording, hand_eye))
-    record = flatten.cli.run.run_job(cfg, tmp_path)  # the trial's record is kept, with the reason
+    record = flatten.job.run_job(cfg, tmp_path)  # the trial's record is kept, with the reason
     message = record["stop_reason"]
     assert json.loads((tmp_path / "results.json").read_text())["stop_reason"] == message
     assert message.startswith("hardware: ") and record["steps"] == 0  # (step 1's drag is not looked at)
@@ -760,7 +761,7 @@ def test_a_rehearsal_calibrates_through_the_real_drivers_and_presses_where_it_sa
 
     spy = CellSpy(monkeypatch, keep_frames)
     t0 = time.perf_counter()
-    record = flatten.cli.run.run_job(compose_config(*rehearsal_overrides(sim.host), "protocol=quick",
+    record = flatten.job.run_job(compose_config(*rehearsal_overrides(sim.host), "protocol=quick",
                                                 "protocol.max_steps=2", "operator=alex", "method=proposed",
                                                 "strip=false", f"calibration=file:{tmp_path / 'cal' / 'hand_eye.yaml'}"),
                                  tmp_path / "trial")
@@ -946,7 +947,7 @@ def test_a_rehearsal_view_follows_a_towel_laid_off_its_centre(sim, tmp_path, mon
         cell.rehearsal.lay_towel = lay_off
 
     spy = CellSpy(monkeypatch, off_centre)
-    record = flatten.cli.run.run_job(compose_config(*rehearsal_overrides(sim.host), "protocol=quick",
+    record = flatten.job.run_job(compose_config(*rehearsal_overrides(sim.host), "protocol=quick",
                                                 "protocol.max_steps=1", "operator=alex", "method=proposed",
                                                 "strip=false", "backend.robot.observe_region_x=[0.40,0.60]",
                                                 f"calibration=file:{cal}"), tmp_path / "trial")

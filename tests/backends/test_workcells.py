@@ -18,7 +18,6 @@ from omegaconf import OmegaConf
 
 from backends.panda import robot_model
 from flatten.backends import backend_config, make_workcell
-from flatten.cli.run import run_job
 from flatten.config import CONF_DIR, TrialSpec
 from flatten.errors import UsageError
 from flatten.geometry import (
@@ -28,6 +27,7 @@ from flatten.geometry import (
     pixel_to_base,
     transform,
 )
+from flatten.job import run_job
 from flatten.metrics import coverage, share_in_view
 from flatten.operators import CrumpleStyle, PickLiftDrop
 from flatten.perception.segmentation import SegmentParams, fit_cloth_colour, segment_cloth

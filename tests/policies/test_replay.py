@@ -15,8 +15,8 @@ from hydra import compose, initialize_config_dir
 
 from backends.synthetic.workcell import SyntheticWorkcell
 from flatten.cli import export
-from flatten.cli.run import run_job
 from flatten.config import CONF_DIR
+from flatten.job import run_job
 from flatten.perception.segmentation import SegmentParams
 from flatten.policies.base import Observation, TrialStop
 from flatten.policies.registry import make_policy

@@ -234,7 +234,7 @@ def compose_config(*overrides: str):
 
 @pytest.fixture(scope="module")
 def sapien_trial(tmp_path_factory):
-    from flatten.cli.run import run_job
+    from flatten.job import run_job
 
     out = tmp_path_factory.mktemp("sapien")
     t0 = time.perf_counter()
