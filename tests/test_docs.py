@@ -210,12 +210,12 @@ def test_a_readme_command_passes_its_checks(line, entry, argv, workdir, monkeypa
             calibrate.main(argv)
     elif entry == "flatten.bench":
         import flatten.benchmarks.perception
-        import flatten.cli.run
+        import flatten.job
         from flatten.cli import bench
 
         monkeypatch.setattr(bench, "pin_to_one_core", lambda: None)  # not this test process
         monkeypatch.setattr(flatten.benchmarks.perception, "bench_perception", stop)
-        monkeypatch.setattr(flatten.cli.run, "run_job", stop)
+        monkeypatch.setattr(flatten.job, "run_job", stop)
         with pytest.raises(Reached):
             next(iter(bench.main(argv)))
     elif entry == "flatten.report":

@@ -27,7 +27,7 @@ SYNTHETIC = ["backend=synthetic", "method=random"]
 
 
 def run(*args: str, timeout: float = 120, cwd: Path = REPO) -> subprocess.CompletedProcess:
-    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(REPO))
+    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(REPO), COLUMNS="120")  # (help fits its width)
     return subprocess.run([sys.executable, "-m", *args], cwd=cwd, capture_output=True, text=True, timeout=timeout,
                           env=env)
 

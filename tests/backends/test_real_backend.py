@@ -238,7 +238,7 @@ class CellSpy:
                 self.on_make(self.cell)
             return self.cell
 
-        monkeypatch.setattr(flatten.cli.run, "make_workcell", make)
+        monkeypatch.setattr(flatten.job, "make_workcell", make)
 
 
 def home_first(host: str, recording: Path) -> np.ndarray:
