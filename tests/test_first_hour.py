@@ -331,3 +331,11 @@ def test_a_stop_signal_waits_until_a_recordings_write_is_done():
         assert done == ["the write"] and signal.getsignal(signal.SIGTERM) is handler
     finally:
         signal.signal(signal.SIGTERM, old)
+
+
+@pytest.mark.parametrize("entry", ["run", "report"])
+def test_help_read_by_head_is_no_error(entry):
+    """`python -m flatten.X --help | head -1`: the reader stops early; no traceback, exit 0."""
+    done = subprocess.run(f"{sys.executable} -m flatten.{entry} --help | head -1", shell=True, cwd=REPO,
+                          capture_output=True, text=True, timeout=120, env=dict(os.environ, PYTHONPATH=str(REPO)))
+    assert done.stdout.startswith(f"usage: python -m flatten.{entry}") and done.stderr == "", done.stderr

@@ -3,7 +3,9 @@ bench, report, export, train)."""
 
 from __future__ import annotations
 
+import os
 import re
+import sys
 from typing import Any, NoReturn
 
 import yaml
@@ -56,5 +58,13 @@ def help_text(doc: str | None) -> str:
 
 def exit_with_help(doc: str | None) -> NoReturn:
     """Print `help_text(doc)` on stdout and exit 0 (asking for help is no mistake)."""
-    print(help_text(doc), flush=True)
+    print_help(help_text(doc))
     raise SystemExit(0)
+
+
+def print_help(text: str) -> None:
+    """`text` on stdout; a reader that stops early (`| head`) is no error."""
+    try:
+        print(text, flush=True)
+    except BrokenPipeError:
+        sys.stdout = open(os.devnull, "w")  # (so that the interpreter's own flush at exit stays quiet)

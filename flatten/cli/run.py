@@ -209,9 +209,10 @@ def check_launcher(name: str) -> None:
 def main() -> None:
     argv = sys.argv[1:]
     if any(a in ("-h", "--help") for a in argv):
+        from flatten.cli.args import print_help
         from flatten.cli.run_help import help_text
 
-        print(help_text())
+        print_help(help_text())
         raise SystemExit(0)
     try:
         prevalidate(argv)

@@ -92,11 +92,14 @@ class Sim:
             if marker in text:
                 self.host = text.split(marker, 1)[1].split("'", 1)[0]
                 break
+            # installed but not serving is the simulator's failure, with what it printed
             if self.proc.poll() is not None:
-                pytest.skip(f"franky-sim -s mujoco exited at start ({text.strip().splitlines()[-1:]})")
+                pytest.fail(f"franky-sim -s mujoco exited at start with {self.proc.returncode}; its output "
+                            f"({log}):\n{text.strip()[-4000:]}")
             if time.perf_counter() - t0 > timeout:
                 self.stop()
-                pytest.skip(f"franky-sim did not start within {timeout:.0f} s")
+                pytest.fail(f"franky-sim did not start within {timeout:.0f} s; its output ({log}):\n"
+                            f"{log.read_text(errors='replace').strip()[-4000:]}")
             time.sleep(0.1)
         self.startup_s = time.perf_counter() - t0
 

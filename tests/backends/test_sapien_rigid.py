@@ -182,9 +182,6 @@ def test_the_table_holds_any_towel_the_arm_can_still_touch(model):
 
 # --- the SAPIEN scene -------------------------------------------------------------------------
 
-sapien = pytest.importorskip("sapien")
-
-
 def _wrinkled_cloth(centre, size=0.35, n=36):
     xs = np.linspace(-size / 2, size / 2, n)
     X, Y = np.meshgrid(xs, xs)
@@ -199,6 +196,8 @@ def _wrinkled_cloth(centre, size=0.35, n=36):
 
 @pytest.fixture(scope="module")
 def cell():
+    # SAPIEN is asked for here, by the tests that need its scene, so the Pinocchio tests above run without it
+    pytest.importorskip("sapien")
     from backends.sapien.arm import SapienArm
     from backends.sapien.scene import SapienWorkcellScene
 
@@ -316,6 +315,8 @@ def test_observe_frame_shows_table_cloth_and_marker_where_projected(cell):
 
 
 def test_cloth_visual_normals_and_back_faces(cell):
+    import sapien
+
     from backends.sapien.scene import ClothVisual
 
     scene, _ = cell
