@@ -334,8 +334,12 @@ def test_a_stop_signal_waits_until_a_recordings_write_is_done():
 
 
 @pytest.mark.parametrize("entry", ["run", "report"])
-def test_help_read_by_head_is_no_error(entry):
-    """`python -m flatten.X --help | head -1`: the reader stops early; no traceback, exit 0."""
-    done = subprocess.run(f"{sys.executable} -m flatten.{entry} --help | head -1", shell=True, cwd=REPO,
-                          capture_output=True, text=True, timeout=120, env=dict(os.environ, PYTHONPATH=str(REPO)))
-    assert done.stdout.startswith(f"usage: python -m flatten.{entry}") and done.stderr == "", done.stderr
+def test_help_to_a_reader_that_stops_early_is_no_error(entry):
+    """`python -m flatten.X --help | head -1`: the reader has gone before the help is written
+    (its pipe is closed here before the interpreter has started); no traceback, exit 0."""
+    child = subprocess.Popen([sys.executable, "-m", f"flatten.{entry}", "--help"], cwd=REPO, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, env=dict(os.environ, PYTHONPATH=str(REPO)))
+    assert child.stdout is not None and child.stderr is not None
+    child.stdout.close()
+    err = child.stderr.read().decode()
+    assert child.wait(timeout=120) == 0 and err == "", err
