@@ -30,6 +30,7 @@ LIMITS: dict[str, tuple[float, float]] = {
     "friction_skin": (0.2, 1.5),
     "bending_length_m": (0.005, 0.10),
     "bending_hysteresis_per_m": (0.0, 300.0),
+    "bending_yield_curvature_per_m": (0.0, 5000.0),
     "stretch_stiffness_n_per_m": (300.0, 1.0e6),
     "shear_stiffness_n_per_m": (5.0, 5000.0),
 }
@@ -50,6 +51,8 @@ class ClothSpec:
     friction_skin: float = 0.6  # cloth on a person's palm (the operator's hands, step 3)
     bending_length_m: float = 0.03  # cantilever bending length c (Peirce; ASTM D1388)
     bending_hysteresis_per_m: float = 80.0  # 2HB / B of the KES-FB2 bending test (yarn friction)
+    # curvature beyond which a bend sets plastically (crease recovery, AATCC 66 / ISO 2313); 0: never
+    bending_yield_curvature_per_m: float = 85.0
     stretch_stiffness_n_per_m: float = 4900.0  # tension per width per unit strain
     shear_stiffness_n_per_m: float = 85.0  # in-plane shear force per width per radian
 
@@ -121,6 +124,14 @@ def hinge_bending_stiffness(spec: ClothSpec, spacing_m: float) -> float:
     ~ t^4), it is as stiff at the few degrees a hinge turns in a drape or a ripple as at a fold.
     """
     return spec.flexural_rigidity_nm / spacing_m ** 2
+
+
+def hinge_yield_bend(spec: ClothSpec, spacing_m: float) -> float:
+    """How far (m) a hinge's bend C = (x_a - 2 x_j + x_b) . n may move from its rest bend before
+    the rest bend follows (perfect plasticity of the bending rest state, as ARCSim's
+    `yield_curv`): C ~ h t and the curvature is t / h, so a yield curvature k_y is C_y = k_y h^2,
+    the same curvature at every grid spacing. 0 where the cloth never sets."""
+    return spec.bending_yield_curvature_per_m * spacing_m ** 2
 
 
 def hinge_friction_force(spec: ClothSpec) -> float:

@@ -238,6 +238,9 @@ class FlattenEnv(gymnasium.Env):
         whole = truth.cloth_coverage()
         if whole is not None:
             rec.cloth_relative_coverage.append(whole)
+        sink = truth.deepest_sink_mm()
+        if sink is not None:
+            rec.table_penetration_mm.append(round(sink, 2))
         mesh = truth.ground_truth()
         if self._frame is not None and "vertices" in mesh and "faces" in mesh:
             frame = self._frame

@@ -215,6 +215,12 @@ class SimulatorTruth(ABC):
         """The camera's true mounting (what a hand-eye calibration is checked against)."""
         return None
 
+    def deepest_sink_mm(self) -> float | None:
+        """How deep (mm) the cloth went through the table since the last call, which a trial
+        records per capture beside the health check (which fails a trial only past its
+        engine's limit); None where no cloth is simulated."""
+        return None
+
 
 @dataclass
 class Workcell(ABC):

@@ -102,6 +102,10 @@ class TrialResult:
     # The table point (x, y, base frame, m) under the image's centre at each capture: where the
     # camera looked from (protocol.view follow moves it with the cloth).
     view_centre: list[list[float]] = field(default_factory=list)
+    # How deep (mm) the simulated cloth went through the table before each capture (the deepest
+    # vertex since the last one; Workcell.truth.deepest_sink_mm): an engine's limit reported,
+    # not hidden; empty where no cloth is simulated.
+    table_penetration_mm: list[float] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)

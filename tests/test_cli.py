@@ -124,7 +124,18 @@ def test_stage_clock_counts_each_second_once_in_the_innermost_stage():
     assert abs(sum(r["wall_s"] for r in rows.values()) - total) < 0.02
 
 
+def checkout_head() -> str | None:
+    """This checkout's HEAD, or None where flatten/ is not tracked by git (an installed copy)."""
+    tracked = subprocess.run(["git", "ls-files", "--error-unmatch", "flatten/__init__.py"], cwd=REPO,
+                             capture_output=True, text=True)
+    if tracked.returncode != 0:
+        return None
+    return subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True,
+                          check=True).stdout.strip()
+
+
 def test_bench_trial_prints_where_the_time_went():
+    head_before = checkout_head()
     done = subprocess.run([sys.executable, "-m", "flatten.bench", "trial", "protocol.max_steps=1", "record.rerun=false"],
                           cwd=REPO, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
@@ -134,7 +145,9 @@ def test_bench_trial_prints_where_the_time_went():
     names = {r["stage"] for r in stages}
     assert {"setup", "render", "segmentation and policy", "wrinkling (operator)", "cloth steps",
             "arm physics, near or on the cloth", "recording"} <= names
-    assert summary["steps"] <= 1 and summary["backend"] == "sapien" and len(summary["commit"] or "x" * 40) == 40
+    assert summary["steps"] <= 1 and summary["backend"] == "sapien"
+    # the trial reads HEAD as it ends, and a commit may land while it runs
+    assert summary["commit"] in {head_before, checkout_head()}
     assert abs(sum(r["wall_s"] for r in stages) - summary["wall_s"]) < 0.5
     assert next(r for r in stages if r["stage"] == "other")["share"] < 0.1  # the stages claim the trial
     bad = subprocess.run([sys.executable, "-m", "flatten.bench", "trial", "backend=nope"], cwd=REPO,

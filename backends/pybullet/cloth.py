@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from backends.sim.cloth_health import HealthLimits, cloth_fault
+from backends.sim.cloth_health import HealthLimits, SinkWatch, cloth_fault
 from backends.sim_scene import SimSceneConfig
 from flatten.cloth import ClothSpec, pressed_stack_motion
 from flatten.metrics import top_down_area
@@ -159,6 +159,7 @@ class BulletCloth:
         self._settle_steps = 0  # steps left to settle after the last disturbance
         self._rest_steps = 0  # consecutive steps at rest
         self._fault: str | None = None
+        self._sink = SinkWatch(self.table_z, (self.table_x, self.table_y))
         # let the sheet come to rest on the table
         for _ in range(round(0.1 / prm.dt)):
             self._step_world()
@@ -176,6 +177,7 @@ class BulletCloth:
         self.steps += 1
         self._x = self._read()
         self._fault = None
+        self._sink.see(self._x)
         dxy = self._x[:, :2] - x0[:, :2]
         at_rest = float(np.sqrt(np.mean(np.sum(dxy * dxy, axis=1)))) < prm.rest_speed * prm.dt
         self._rest_steps = self._rest_steps + 1 if at_rest else 0
@@ -369,6 +371,12 @@ class BulletCloth:
         if self._fault is None:
             self._fault = self._check()
         return self._fault
+
+    def take_deepest_sink_mm(self) -> float:
+        """How deep (mm) a node went below the table top, where there is table under it, in
+        the steps since the last call (or the reset): the figure a trial records per capture
+        beside health(), which fails it only past Bullet's BULLET_SINK_LIMIT."""
+        return self._sink.take_mm()
 
     def _check(self) -> str | None:
         prm = self.params

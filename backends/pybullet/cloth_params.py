@@ -43,6 +43,12 @@ FOLD_BENDING_SCALE = 1.0 / 64.0
 # at each tilt, bisected) at a sliding coefficient of 0.09; 2.70 at 0.26 for 0.40 kg/m2.
 # tests/backends/test_pybullet_towel.py measures it again for the towel.
 STATIC_GAIN_BY_DENSITY = ((0.15, 3.20), (0.40, 2.82), (1.00, 2.45))
+# Bullet's engine limit on a node's depth below the table top before the cloth counts as sunk.
+# The towel's own is one thickness (backends/sim/cloth_health.py sink_limit: 3 mm); Bullet's
+# sliding contacts let a node through by more while a drag pulls wrinkles (5.0 mm on heavy
+# wrinkles, tests/backends/test_pybullet_towel.py), back on the table after it. So a trial
+# fails only past this, and the cloth reports the depth it reached (BulletCloth.take_deepest_sink_mm).
+BULLET_SINK_LIMIT = 0.01  # m
 
 
 def bullet_friction(params: BulletClothParams) -> tuple[float, float]:
@@ -88,7 +94,7 @@ class BulletClothParams:
     finger_friction: float = 1.1  # cloth on the fingertip (static Coulomb; decides the pressed stack)
     # health
     blowup_distance: float = 1.0  # m from the cloth's centre / above the table
-    sink_tolerance: float = 0.01  # m below the table
+    sink_tolerance: float = BULLET_SINK_LIMIT  # m below the table: Bullet's, not the towel's (see there)
     max_stretch_ratio: float = 3.0  # edge length / rest length
 
     def __post_init__(self) -> None:

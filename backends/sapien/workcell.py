@@ -77,9 +77,10 @@ class SapienWorkcell(SimulatedWorkcell):
         self._calibrating = False
         arm.add_step_hook(self._step_cloth, every=config.cloth_every)
         camera = SapienCamera(scene, before_capture=self._draw_cloth)
+        # SAPIEN crashes on a picture read before its first render: the truth's mask waits for one
         self._operator_steps = SapienOperatorSteps(self.cloth, arm, style, config.crumple, self.health,
                                                    scene.table_top_z)
-        self._truth = SapienTruth(self.cloth, self.visual)
+        self._truth = SapienTruth(self.cloth, self.visual, lambda: scene.segmentation() if camera.captures else None)
         super().__init__(camera=camera, arm=arm, tool_T_cam=robot_model.tool_T_cam(),
                          table_z=scene.table_top_z, name="sapien")
 
@@ -148,17 +149,23 @@ class SapienOperatorSteps(SimulatedOperatorSteps):
 
 
 class SapienTruth(SimulatedTruth):
-    """The Warp cloth's mesh and the segmentation id of its render mesh `visual`."""
+    """The Warp cloth's mesh, the segmentation id of its render mesh `visual` and, after a
+    capture, the exact cloth mask of that image from the renderer's entity ids
+    (`segmentation()`: the last capture's (H, W) ids, None before the first)."""
 
     cloth: WarpCloth
 
-    def __init__(self, cloth: WarpCloth, visual: ClothVisual) -> None:
+    def __init__(self, cloth: WarpCloth, visual: ClothVisual,
+                 segmentation: Callable[[], np.ndarray | None] = lambda: None) -> None:
         super().__init__(cloth)
         self.visual = visual
+        self.segmentation = segmentation
 
     def ground_truth(self) -> dict[str, Any]:
+        seg, entity = self.segmentation(), self.visual.entity_id
         return {"vertices": self.cloth.positions(), "faces": self.cloth.faces(),
-                "rest_vertices": self.cloth.rest_positions(), "segmentation_id": self.visual.entity_id}
+                "rest_vertices": self.cloth.rest_positions(), "segmentation_id": entity,
+                "mask": None if seg is None or entity is None else seg == entity}
 
 
 def slide_palms(cloth: WarpCloth, gesture: PalmGesture, motion: CrumpleMotion, settle_s: float) -> None:

@@ -16,12 +16,15 @@ class SimulatedCamera(Camera):
 
     def __init__(self, before_capture: Callable[[], None] | None = None) -> None:
         self.before_capture = before_capture
+        self.captures = 0  # (a renderer's own pictures, e.g. SAPIEN's segmentation, exist after the first)
 
     def capture(self) -> Frame:
         with self.timer.stage(RENDER):
             if self.before_capture is not None:
                 self.before_capture()
-            return self.render()
+            frame = self.render()
+            self.captures += 1
+            return frame
 
     @abstractmethod
     def render(self) -> Frame:

@@ -76,6 +76,9 @@ class SimulatedTruth(hal.SimulatorTruth):
         # one raster for every engine and for results backfilled from a recording
         return top_down_area(self.cloth.positions(), self.cloth.faces()) / float(self.cloth.flat_area())
 
+    def deepest_sink_mm(self) -> float:
+        return float(self.cloth.take_deepest_sink_mm())
+
     @abstractmethod
     def ground_truth(self) -> dict[str, Any]: ...
 

@@ -12,9 +12,10 @@ from .cloth import WarpCloth
 from .params import ClothParams, Finger
 
 
-def bench_cloth(seconds: float = 2.0, resolution: int = 40, device: str = "cpu") -> dict:
-    """Time a 40x40 cloth pressed and dragged by the ball at the workcell's 60 Hz step."""
-    cloth = WarpCloth(ClothParams.from_spec(ClothSpec(), resolution=resolution), device=device)
+def bench_cloth(seconds: float = 2.0, resolution: int = 40, device: str = "cpu", **solver) -> dict:
+    """Time a 40x40 cloth pressed and dragged by the ball at the workcell's 60 Hz step;
+    `solver`: the engine's own settings (bending, substep_dt, iterations), its defaults where not given."""
+    cloth = WarpCloth(ClothParams.from_spec(ClothSpec(), resolution=resolution, **solver), device=device)
     cloth.reset_flat()
     dt = 1.0 / 60.0
     r = 0.012
@@ -33,4 +34,5 @@ def bench_cloth(seconds: float = 2.0, resolution: int = 40, device: str = "cpu")
     sim = steps * dt
     return {"resolution": resolution, "device": cloth.device, "sim_seconds": sim, "wall_seconds": wall,
             "wall_per_sim_second": wall / sim, "sim_seconds_per_wall_second": sim / wall,
-            "substeps_per_sim_second": 1.0 / cloth.params.substep_dt, "health": cloth.health()}
+            "substeps_per_sim_second": 1.0 / cloth.params.substep_dt, "iterations": cloth.params.iterations,
+            "bending": cloth.params.bending, "health": cloth.health()}

@@ -9,12 +9,12 @@ import math
 import numpy as np
 import warp as wp
 
-from backends.sim.cloth_health import HealthLimits, cloth_fault
+from backends.sim.cloth_health import HealthLimits, SinkWatch, cloth_fault
 from flatten.timing import CLOTH_STEPS, NoTimer, StageTimer
 
 from . import constraints as constraints_module
 from . import kernels as kernels_module
-from .constraints import bend_plastic, cloth_normals, hold_hinge, slide_anchor, solve_distance, solve_hinge
+from .constraints import bend_plastic, hinge_axes, hold_hinge, slide_anchor, solve_distance, solve_hinge, yield_hinge
 from .device import resolve_device
 from .grid import grid_constraints, grid_edges, grid_faces, lumped_masses, rest_grid
 from .kernels import (
@@ -52,6 +52,7 @@ class WarpCloth:
         self.params = params
         self.center_xy = center_xy
         self.table_z = float(table_z)
+        self._sink = SinkWatch(self.table_z)
         self.device = resolve_device(device)
         n = params.resolution
         self.grid_shape = (n, n)
@@ -93,12 +94,6 @@ class WarpCloth:
         else:
             self._sweeps = [c for c in self._colours if c[0] < distance_end]
             self._hinge_sweeps = [c for c in self._colours if c[0] >= distance_end]
-        if self._hinges:
-            # each hinge at rest in its bend over the weave's relief (the flat cloth's normal is
-            # +z): straight ones would lift the relief's low vertices off the table, and the
-            # table's friction with them
-            hinge = slice(self._bend_offset, None)
-            rest[hinge] = (self._rest[ci[hinge]] - 2 * self._rest[cm[hinge]] + self._rest[cj[hinge]])[:, 2]
         return ci, cj, cm, rest, comp, comp_c
 
     def _allocate_vertices(self, mass: np.ndarray) -> None:
@@ -131,7 +126,12 @@ class WarpCloth:
         self._lam = wp.zeros(len(ci), dtype=float)
         self._lam_hold = wp.zeros(len(ci), dtype=float)
         self._bend_anchor = wp.zeros(len(ci), dtype=float)  # each hinge's hysteresis anchor (slide_anchor)
-        self._normal = wp.zeros(self.n_vertices, dtype=wp.vec3)
+        self._axis = wp.zeros(2 * self.n_vertices, dtype=wp.vec3)  # the hinges' axes (hinge_axes)
+        if self._hinges:
+            # each hinge at rest in its bend over the weave's relief: straight ones would lift
+            # the relief's low vertices off the table, and the table's friction with them
+            self._measure_bends(self._crest_flat)
+            wp.copy(self._crest, self._crest_flat)
         self._faces_wp: wp.array = wp.array(self._faces, dtype=int)
 
     def _allocate_finger(self) -> None:
@@ -175,11 +175,15 @@ class WarpCloth:
         """Anchor every hinge's hysteresis at the bend it has now: the yarns' friction holds
         the shape the cloth is given."""
         if self._hinges:
-            wp.launch(cloth_normals, self.n_vertices, inputs=[self._x, self._normal, self.params.resolution],
-                      device=self.device)
-            wp.launch(slide_anchor, self._bend_count, inputs=[self._x, self._normal, self._ci, self._cj, self._cm,
-                                                              self._bend_anchor, 0.0, self._bend_offset],
-                      device=self.device)
+            self._measure_bends(self._bend_anchor)
+
+    def _measure_bends(self, out: wp.array) -> None:
+        """Every hinge's bend now, into `out` (at the hinges' offsets)."""
+        wp.launch(hinge_axes, self.n_vertices, inputs=[self._x, self._axis, self.params.resolution],
+                  device=self.device)
+        wp.launch(slide_anchor, self._bend_count, inputs=[self._x, self._axis, self._ci, self._cj, self._cm,
+                                                          out, 0.0, self.params.spacing, self._bend_offset],
+                  device=self.device)
 
     def reset_flat(self) -> None:
         """Flat, at rest, on the table, nothing grabbed or pinched."""
@@ -317,6 +321,12 @@ class WarpCloth:
         garbage would only hide where it went wrong) until reset_flat()/set_positions()."""
         with self.timer.stage(CLOTH_STEPS):
             self._step(dt, finger)
+            self._sink.see(self.positions())
+
+    def take_deepest_sink_mm(self) -> float:
+        """How deep (mm) a vertex went below the table top at the ends of the steps since the
+        last call: the figure a trial records per capture beside health()."""
+        return self._sink.take_mm()
 
     def _step(self, dt: float, finger: Finger | None) -> None:
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
@@ -407,8 +417,8 @@ class WarpCloth:
                 self._covered, self._taut, k, n_sub - k,
                 p.gravity, p.damping, p.max_speed, self.table_z, r_c, p.pinch_gap, p.pinch_min_radius,
                 p.pinch_release_factor, gap, stack_moves])
-            if self._hinges:  # the normals the hinges bend along, held for the substep
-                wp.launch(cloth_normals, n, inputs=[self._x, self._normal, p.resolution])
+            if self._hinges:  # the axes the hinges turn about, held for the substep
+                wp.launch(hinge_axes, n, inputs=[self._x, self._axis, p.resolution])
             for it in range(p.iterations):
                 for off, cnt in self._sweeps:
                     wp.launch(solve_distance, cnt, inputs=[
@@ -416,13 +426,13 @@ class WarpCloth:
                         self._sub_dt, off, int(it == 0)])
                 for off, cnt in self._hinge_sweeps:
                     wp.launch(solve_hinge, cnt, inputs=[
-                        self._x, self._w, self._normal, self._ci, self._cj, self._cm, self._crest, self._ccomp,
-                        self._lam, self._sub_dt, off, int(it == 0)])
+                        self._x, self._w, self._axis, self._ci, self._cj, self._cm, self._crest, self._ccomp,
+                        self._lam, self._sub_dt, p.spacing, off, int(it == 0)])
                 for off, cnt in self._hinge_sweeps if p.bend_friction_n > 0 else []:
                     wp.launch(hold_hinge, cnt, inputs=[
-                        self._x, self._w, self._normal, self._ci, self._cj, self._cm, self._bend_anchor,
-                        self._lam_hold, p.bend_friction_n, p.bend_friction_compliance, self._sub_dt, off,
-                        int(it == 0)])
+                        self._x, self._w, self._axis, self._ci, self._cj, self._cm, self._bend_anchor,
+                        self._lam_hold, p.bend_friction_n, p.bend_friction_compliance, self._sub_dt, p.spacing,
+                        off, int(it == 0)])
                 wp.launch(collide, n, inputs=[
                     self._x, self._w, self._depth_table, self._depth_ball, self._depth_self, self._ball_c,
                     self._ball_r, self._ball_on, self._supports, self._tether_to, self._tether_len,
@@ -438,11 +448,19 @@ class WarpCloth:
                                                  self._pin_tether_len, n, TETHER_SLACK])
             wp.launch(roll_pinch_count, 1, inputs=[self._pin_count, self._cand_top, self._resist])
             wp.launch(taut_edges, n, inputs=[self._x, self._taut, p.resolution, ANCHOR_TAUT * p.spacing])
+            # the rest bends follow bends pulled past the yield, once a step: a crease sets under a
+            # load held for many steps, and each substep's return mapping cost half the cloth's time
+            plastic = self._hinges and p.bend_yield_m > 0 and k == n_sub - 1
+            if self._hinges and (p.bend_friction_n > 0 or plastic):
+                wp.launch(hinge_axes, n, inputs=[self._x, self._axis, p.resolution])
+            if plastic:
+                wp.launch(yield_hinge, self._bend_count, inputs=[
+                    self._x, self._axis, self._ci, self._cj, self._cm, self._crest, p.bend_yield_m, p.spacing,
+                    self._bend_offset])
             if self._hinges and p.bend_friction_n > 0:  # Dahl's anchors follow the bends pulled past them
-                wp.launch(cloth_normals, n, inputs=[self._x, self._normal, p.resolution])
                 wp.launch(slide_anchor, self._bend_count, inputs=[
-                    self._x, self._normal, self._ci, self._cj, self._cm, self._bend_anchor,
-                    p.bend_friction_n * p.bend_friction_compliance, self._bend_offset])
+                    self._x, self._axis, self._ci, self._cj, self._cm, self._bend_anchor,
+                    p.bend_friction_n * p.bend_friction_compliance, p.spacing, self._bend_offset])
             elif p.bend_slack_m > 0 and self._bend_count and not self._hinges:
                 wp.launch(bend_plastic, self._bend_count, inputs=[self._x, self._ci, self._cj, self._crest,
                                                                      self._crest_flat, p.bend_slack_m, self._bend_offset])

@@ -1,6 +1,6 @@
 """The Warp kernels of the cloth's own forces in one substep (backends/warp_cloth/cloth.py
 launches them): the distance constraints (stretch, shear, skip-one bending springs and their
-plastic flow) and the hinges (bending along the normal, with Dahl's friction).
+plastic flow) and the hinges (bending along the normal, with Dahl's friction and plastic set).
 
 Warp reads these functions' annotations (`wp.array(dtype=...)`) to compile them: they are
 Warp's types, not Python's.
@@ -64,65 +64,88 @@ def bend_plastic(x: wp.array(dtype=wp.vec3), ci: wp.array(dtype=int), cj: wp.arr
 
 
 @wp.kernel
-def cloth_normals(x: wp.array(dtype=wp.vec3), normal: wp.array(dtype=wp.vec3), n_side: int):
-    # the cloth's normal at each vertex, from its row's and its column's central differences
-    # (one-sided at the edges); a degenerate vertex keeps its last normal
+def hinge_axes(x: wp.array(dtype=wp.vec3), axis: wp.array(dtype=wp.vec3), n_side: int):
+    # each vertex's two hinge axes, the grid's tangents across its row and its column (central
+    # differences, one-sided at the edges), held for the substep: axis[i] for the hinge along
+    # the row through i, axis[n + i] for the one along its column. A sharp fold of a row
+    # leaves the column's tangent intact, where a normal from the row's tangent would turn
+    # into the fold's plane; oriented so that a bend towards the flat cloth's +z is positive.
     i = wp.tid()
+    n = n_side * n_side
     r = i // n_side
     c = i - r * n_side
     u = x[r * n_side + wp.min(c + 1, n_side - 1)] - x[r * n_side + wp.max(c - 1, 0)]
     v = x[wp.min(r + 1, n_side - 1) * n_side + c] - x[wp.max(r - 1, 0) * n_side + c]
-    nrm = wp.cross(u, v)
-    length = wp.length(nrm)
-    if length > 1.0e-12:
-        normal[i] = nrm / length
+    axis[i] = -wp.normalize(v)
+    axis[n + i] = wp.normalize(u)
 
 
 @wp.func
-def _bend(x: wp.array(dtype=wp.vec3), normal: wp.array(dtype=wp.vec3), a: int, m: int, b: int):
-    # a hinge's signed bend: the grid line's second difference along the cloth's normal (~ h x
-    # its turn, positive bending towards the normal); its in-plane part is the membrane's
-    return wp.dot(x[a] - 2.0 * x[m] + x[b], normal[m])
+def _axis(axis: wp.array(dtype=wp.vec3), m: int, b: int, n: int):
+    if b - m == 1:
+        return axis[m]  # a hinge along a row
+    return axis[n + m]
 
 
 @wp.func
-def _move_hinge(x: wp.array(dtype=wp.vec3), w: wp.array(dtype=float), nrm: wp.vec3, a: int, m: int, b: int,
-                dlam: float):
-    # a hinge constraint's correction: along its gradients N, -2 N, N, weighted by inverse mass
-    x[a] = x[a] + nrm * (w[a] * dlam)
-    x[m] = x[m] - nrm * (2.0 * w[m] * dlam)
-    x[b] = x[b] + nrm * (w[b] * dlam)
+def _bend(x: wp.array(dtype=wp.vec3), axis: wp.array(dtype=wp.vec3), a: int, m: int, b: int, h: float):
+    # a hinge's signed bend: h x the turn of its two edges about the hinge's axis (exact at
+    # any angle up to a flat fold, where a second difference along a normal stops growing
+    # and its gradient vanishes: an elastic fold pressed flat then never reopened)
+    ax = _axis(axis, m, b, x.shape[0])
+    e1 = x[m] - x[a]
+    e2 = x[b] - x[m]
+    return h * wp.atan2(wp.dot(wp.cross(e1, e2), ax), wp.dot(e1, e2))
+
+
+@wp.func
+def _edge_grad(ax: wp.vec3, e: wp.vec3, h: float):
+    # d(turn of e about ax)/de, times h
+    perp2 = wp.max(wp.dot(e, e) - wp.dot(e, ax) * wp.dot(e, ax), 1.0e-12)
+    return wp.cross(ax, e) * (h / perp2)
+
+
+@wp.func
+def _move_hinge(x: wp.array(dtype=wp.vec3), w: wp.array(dtype=float), axis: wp.array(dtype=wp.vec3),
+                a: int, m: int, b: int, h: float, c: float, alpha: float, lam: float):
+    # one XPBD step of a hinge constraint of value c; returns the multiplier's change
+    ax = _axis(axis, m, b, x.shape[0])
+    ga = _edge_grad(ax, x[m] - x[a], h)
+    gb = _edge_grad(ax, x[b] - x[m], h)
+    gm = -(ga + gb)
+    wsum = w[a] * wp.dot(ga, ga) + w[m] * wp.dot(gm, gm) + w[b] * wp.dot(gb, gb)
+    if wsum == 0.0:
+        return 0.0
+    dlam = (-c - alpha * lam) / (wsum + alpha)
+    x[a] = x[a] + ga * (w[a] * dlam)
+    x[m] = x[m] + gm * (w[m] * dlam)
+    x[b] = x[b] + gb * (w[b] * dlam)
+    return dlam
 
 
 @wp.kernel
-def solve_hinge(x: wp.array(dtype=wp.vec3), w: wp.array(dtype=float), normal: wp.array(dtype=wp.vec3),
+def solve_hinge(x: wp.array(dtype=wp.vec3), w: wp.array(dtype=float), axis: wp.array(dtype=wp.vec3),
                 ci: wp.array(dtype=int), cj: wp.array(dtype=int), cm: wp.array(dtype=int),
                 rest: wp.array(dtype=float), compliance: wp.array(dtype=float), lam: wp.array(dtype=float),
-                sub_dt: wp.array(dtype=float), offset: int, first: int):
-    # bending: C = bend - rest on three consecutive vertices of a grid line, gradients N, -2 N,
-    # N (N the middle vertex's normal, held for the substep); one colour shares no vertex
+                sub_dt: wp.array(dtype=float), h: float, offset: int, first: int):
+    # bending: C = bend - rest on three consecutive vertices of a grid line (their axis held
+    # for the substep); one colour shares no vertex
     t = wp.tid() + offset
     a = ci[t]
     b = cj[t]
     m = cm[t]
     if first != 0:
         lam[t] = 0.0
-    wsum = w[a] + 4.0 * w[m] + w[b]
-    if wsum == 0.0:
-        return
     dt = sub_dt[0]
-    c = _bend(x, normal, a, m, b) - rest[t]
-    alpha = compliance[t] / (dt * dt)
-    dlam = (-c - alpha * lam[t]) / (wsum + alpha)
-    lam[t] = lam[t] + dlam
-    _move_hinge(x, w, normal[m], a, m, b, dlam)
+    c = _bend(x, axis, a, m, b, h) - rest[t]
+    lam[t] = lam[t] + _move_hinge(x, w, axis, a, m, b, h, c, compliance[t] / (dt * dt), lam[t])
 
 
 @wp.kernel
-def hold_hinge(x: wp.array(dtype=wp.vec3), w: wp.array(dtype=float), normal: wp.array(dtype=wp.vec3),
+def hold_hinge(x: wp.array(dtype=wp.vec3), w: wp.array(dtype=float), axis: wp.array(dtype=wp.vec3),
                ci: wp.array(dtype=int), cj: wp.array(dtype=int), cm: wp.array(dtype=int),
                anchor: wp.array(dtype=float), lam: wp.array(dtype=float), friction: float, hold_compliance: float,
-               sub_dt: wp.array(dtype=float), offset: int, first: int):
+               sub_dt: wp.array(dtype=float), h: float, offset: int, first: int):
     # bending hysteresis, friction between the yarns (Dahl's model of KES-FB2's loop): a spring
     # of compliance hold_compliance pulls each hinge's bend towards its anchor with at most
     # `friction` (N, on the bend); slide_anchor lets the anchor follow a bend pulled past that
@@ -132,28 +155,51 @@ def hold_hinge(x: wp.array(dtype=wp.vec3), w: wp.array(dtype=float), normal: wp.
     m = cm[t]
     if first != 0:
         lam[t] = 0.0
-    wsum = w[a] + 4.0 * w[m] + w[b]
-    if wsum == 0.0:
-        return
     dt = sub_dt[0]
     limit = friction * dt * dt  # XPBD's multiplier is a force times dt^2
     alpha = hold_compliance / (dt * dt)
-    c = _bend(x, normal, a, m, b) - anchor[t]
+    c = _bend(x, axis, a, m, b, h) - anchor[t]
+    # the unclamped step, then the clamped one: the friction's multiplier stays within +-limit
+    ax = _axis(axis, m, b, x.shape[0])
+    ga = _edge_grad(ax, x[m] - x[a], h)
+    gb = _edge_grad(ax, x[b] - x[m], h)
+    gm = -(ga + gb)
+    wsum = w[a] * wp.dot(ga, ga) + w[m] * wp.dot(gm, gm) + w[b] * wp.dot(gb, gb)
+    if wsum == 0.0:
+        return
     total = wp.clamp(lam[t] + (-c - alpha * lam[t]) / (wsum + alpha), -limit, limit)
     dlam = total - lam[t]
     lam[t] = total
-    _move_hinge(x, w, normal[m], a, m, b, dlam)
+    x[a] = x[a] + ga * (w[a] * dlam)
+    x[m] = x[m] + gm * (w[m] * dlam)
+    x[b] = x[b] + gb * (w[b] * dlam)
 
 
 @wp.kernel
-def slide_anchor(x: wp.array(dtype=wp.vec3), normal: wp.array(dtype=wp.vec3), ci: wp.array(dtype=int),
+def slide_anchor(x: wp.array(dtype=wp.vec3), axis: wp.array(dtype=wp.vec3), ci: wp.array(dtype=int),
                  cj: wp.array(dtype=int), cm: wp.array(dtype=int), anchor: wp.array(dtype=float), give: float,
-                 offset: int):
+                 h: float, offset: int):
     # Dahl's slider: the anchor stays while the bend is within `give` of it (the friction's
     # spring holds it), and is dragged along at that distance beyond; give 0: the bend itself
+    # (also how each hinge's rest bend is set on the flat cloth's relief)
     t = wp.tid() + offset
-    bend = _bend(x, normal, ci[t], cm[t], cj[t])
+    bend = _bend(x, axis, ci[t], cm[t], cj[t], h)
     if bend > anchor[t] + give:
         anchor[t] = bend - give
     elif bend < anchor[t] - give:
         anchor[t] = bend + give
+
+
+@wp.kernel
+def yield_hinge(x: wp.array(dtype=wp.vec3), axis: wp.array(dtype=wp.vec3), ci: wp.array(dtype=int),
+                cj: wp.array(dtype=int), cm: wp.array(dtype=int), rest: wp.array(dtype=float), yield_bend: float,
+                h: float, offset: int):
+    # perfect plasticity of the bending rest state (ARCSim's yield_curv, MuJoCo's flex `yield`):
+    # a bend more than yield_bend from its rest bend drags the rest bend along at that distance,
+    # so a crease pressed past the yield keeps all but yield_bend of its bend when released
+    t = wp.tid() + offset
+    bend = _bend(x, axis, ci[t], cm[t], cj[t], h)
+    if bend > rest[t] + yield_bend:
+        rest[t] = bend - yield_bend
+    elif bend < rest[t] - yield_bend:
+        rest[t] = bend + yield_bend

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from backends.sim.cloth_health import sink_limit
 from backends.sim.validation import check_numbers
 from flatten.cloth import (
     ClothSpec,
@@ -16,6 +17,7 @@ from flatten.cloth import (
     bending_yield_slack,
     hinge_bending_stiffness,
     hinge_friction_force,
+    hinge_yield_bend,
 )
 
 __all__ = ["ClothParams", "Finger", "HINGE_SUBSTEP_DT", "PHYSICAL_FIELDS"]
@@ -30,7 +32,7 @@ PHYSICAL_FIELDS = {
     "stretch_compliance": "stretch_stiffness_n_per_m", "compression_compliance": "stretch_stiffness_n_per_m",
     "shear_compliance": "shear_stiffness_n_per_m", "bend_compliance": "bending_length_m",
     "bend_slack_m": "bending_hysteresis_per_m", "bend_friction_n": "bending_hysteresis_per_m",
-    "bend_friction_compliance": "bending_length_m",
+    "bend_friction_compliance": "bending_length_m", "bend_yield_m": "bending_yield_curvature_per_m",
     "self_collision_distance": "thickness_m",
 }
 # Woven cloth buckles under compression long before it shortens: a 9 mm grid cannot show the
@@ -45,9 +47,11 @@ BENDING_MODELS = ("springs", "hinges")
 # its friction never let a folded towel come to rest.
 DAHL_STIFFNESS_RATIO = 4.0
 # bending="hinges" steps the cloth at this substep unless backend.solver.substep_dt says
-# otherwise: at the springs' 1/1200 s one sweep a substep leaves the stiff hinges unconverged
-# (a palm's push slid a flat towel 55 mm whole instead of rucking it), at 1/2400 s the hinges
-# give what 1/4800 s and four sweeps at 1/1200 s give (experiments/paper-study/cloth_convergence.py)
+# otherwise. On the turn-angle hinges (constraints.py _bend) the push, flip, cantilever and
+# crease checks give the same outcomes at 1/1200 s, 1/2400 s and four sweeps at 1/1200 s; at
+# 1/4800 s and finer the 8.5 cm pressed fold springs open (18 and 50 mm) and the crease recovers
+# less (66, 60 deg against 74): the plastic set is not converged in the substep there
+# (experiments/paper-study/towel/plastic/convergence.md).
 HINGE_SUBSTEP_DT = 1.0 / 2400.0
 MIN_CONTACT_THICKNESS = 0.001  # m: vertex contact on a ~9 mm grid needs this margin at least
 
@@ -108,23 +112,33 @@ class ClothParams:
     # bending="hinges": the stiffness of Dahl's spring over the hinge's (an engine convention:
     # a released bend gives back 2 HB / (dahl_ratio B) of curvature before the friction holds it)
     dahl_ratio: float = DAHL_STIFFNESS_RATIO
+    # bending="hinges": whether the hinges carry the KES loop's friction (Dahl) at all. Off by
+    # default: at the towel's 2HB/B = 80 1/m (a woven-cotton class value, not measured on this
+    # towel) it held Peirce's 6 cm cantilever at c = 3.33 cm (11 % stiffer than the towel's
+    # measured 3 cm) and a released 8 mm ruck up at 4.5 mm against Vella et al.; without it
+    # 2.82 cm and flat (tests/backends/test_towel_plastic.py). Creases keep their set through
+    # bend_yield_m instead.
+    hinge_hysteresis: bool = False
+    # bending="hinges": how far (m) a hinge's bend may leave its rest bend before the rest bend
+    # follows (plastic set; flatten/cloth.py hinge_yield_bend); 0: the rest bend never moves
+    bend_yield_m: float = 0.0
     # Bending hysteresis (yarn friction): a skip-one chord pulls elastically while within this
     # of its rest length; beyond, the rest length follows (plastic flow). 0: purely elastic.
     bend_slack_m: float = 0.000632552761447649
     max_speed: float = 4.0  # m/s clamp on vertex speed (a tumbling drop is ~1.5 m/s)
     blowup_distance: float = 1.0  # m from the cloth's reset centre / above the table
-    sink_tolerance: float = 0.01  # m below the table surface before health() complains
+    sink_tolerance: float = 0.003  # m below the table top: one towel thickness (backends/sim/cloth_health.py sink_limit)
     max_stretch_ratio: float = 2.5  # edge length / rest length before health() complains
 
     def __post_init__(self) -> None:
         fail = check_numbers(
-            self, ints=("resolution", "iterations", "self_collision_every"),
+            self, ints=("resolution", "iterations", "self_collision_every"), bools=("hinge_hysteresis",),
             positive=("size_m", "mass_kg", "thickness", "substep_dt", "pinch_gap", "max_speed", "blowup_distance",
                       "sink_tolerance", "dahl_ratio"),
             non_negative=("stretch_compliance", "shear_compliance", "bend_compliance", "compression_compliance",
                           "damping", "cloth_table_friction", "finger_friction", "self_friction", "skin_friction",
                           "pinch_min_radius", "self_collision_distance", "finger_force", "bend_friction_n",
-                          "bend_friction_compliance"),
+                          "bend_friction_compliance", "bend_yield_m"),
             choices={"bending": BENDING_MODELS})
         if self.bending == "hinges" and self.bend_friction_n > 0 and self.bend_friction_compliance <= 0:
             fail("bend_friction_compliance", "> 0 where the hinges have friction (Dahl's spring)")
@@ -167,8 +181,10 @@ class ClothParams:
         - bending="hinges": a hinge on every three consecutive vertices of a row or a column,
           stiffness G / h^2 (hinge_bending_stiffness: the cloth's energy at every angle, so a
           cantilever droops as Peirce's test says), with the hysteresis as Coulomb friction
-          HB on each hinge (hinge_friction_force) acting through a spring `dahl_ratio` (default
-          DAHL_STIFFNESS_RATIO) times the hinge's (Dahl);
+          HB on each hinge (hinge_friction_force, only where `hinge_hysteresis`) acting through a
+          spring `dahl_ratio` (default DAHL_STIFFNESS_RATIO) times the hinge's (Dahl), and a rest
+          bend that follows a bend pulled beyond the yield curvature (hinge_yield_bend: plastic
+          set at creases);
           The hinges step at HINGE_SUBSTEP_DT unless `solver` names substep_dt;
         - thickness: the contact margin and the layer gap, at least MIN_CONTACT_THICKNESS.
         """
@@ -176,15 +192,19 @@ class ClothParams:
         spacing = spec.size_m / max(resolution - 1, 1)
         if solver.get("bending", cls.bending) == "hinges":
             hinge_k = hinge_bending_stiffness(spec, spacing)
+            friction = hinge_friction_force(spec) if solver.get("hinge_hysteresis", cls.hinge_hysteresis) else 0.0
             bending: dict[str, Any] = dict(
-                bend_compliance=1.0 / hinge_k, bend_slack_m=0.0, bend_friction_n=hinge_friction_force(spec),
-                bend_friction_compliance=1.0 / (float(solver.get("dahl_ratio", cls.dahl_ratio)) * hinge_k))
+                bend_compliance=1.0 / hinge_k, bend_slack_m=0.0, bend_friction_n=friction,
+                bend_friction_compliance=1.0 / (float(solver.get("dahl_ratio", cls.dahl_ratio)) * hinge_k),
+                bend_yield_m=hinge_yield_bend(spec, spacing))
             if "substep_dt" not in solver:
                 bending["substep_dt"] = HINGE_SUBSTEP_DT
         else:
             bending = dict(bend_compliance=1.0 / bending_spring_stiffness(spec, spacing),
                            bend_slack_m=bending_yield_slack(spec, spacing))
         thickness = max(spec.thickness_m, MIN_CONTACT_THICKNESS)
+        # the health check's sink limit follows the cloth's own (contact) thickness
+        health: dict[str, Any] = {"sink_tolerance": sink_limit(thickness)} | solver
         return cls(
             size_m=spec.size_m, mass_kg=spec.mass_kg, thickness=thickness, self_collision_distance=thickness,
             cloth_table_friction=spec.friction_table, finger_friction=spec.friction_finger,
@@ -193,7 +213,7 @@ class ClothParams:
             compression_compliance=COMPRESSION_SOFTENING / spec.stretch_stiffness_n_per_m,
             shear_compliance=1.0 / spec.shear_stiffness_n_per_m,
             **bending,
-            **solver,
+            **health,
         )
 
 

@@ -23,6 +23,11 @@ bending_length_m: 0.02
 # between the yarns (Lahey and Heppler, J. Appl. Mech. 2004) is what keeps a cotton cloth's wrinkles
 # once the hand has gone. 0.8 1/cm; not measured on this cloth.
 bending_hysteresis_per_m: 80.0
+# Plastic set at creases: crease recovery of untreated woven cotton, AATCC 66 / ISO 2313,
+# roughly 40-90 deg out of 180 (see towel.yaml). 120 1/m: the lowest round value above Peirce's
+# cantilever at 2c = 4 cm (2 / c = 100 1/m), which must not yield; its crease recovery on this
+# cloth is not measured yet (the towel's 85 1/m recovers 83 deg on a 10 mm grid).
+bending_yield_curvature_per_m: 120.0
 # KES-FB1 EMT of woven cotton: 3-5 % at 500 gf/cm: 490 N/m / 0.04.
 stretch_stiffness_n_per_m: 12000.0
 # KES-FB1 shear rigidity G ~1 gf/(cm deg) for cotton shirting, x 56.2 to N/(m rad).

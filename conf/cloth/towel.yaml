@@ -33,6 +33,15 @@ bending_length_m: 0.03
 # between the yarns (Lahey and Heppler, J. Appl. Mech. 2004) is what keeps a towel's wrinkles
 # once the hand has gone. 0.8 1/cm; not measured on this cloth.
 bending_hysteresis_per_m: 80.0
+# Plastic set at creases (bending="hinges"): the curvature beyond which a bend's rest state
+# follows it (perfect plasticity, as ARCSim's yield_curv and MuJoCo's flex `yield`), in 1/m so
+# that it means the same on any grid. From the crease-recovery test (AATCC 66 / ISO 2313: a
+# strip folded under 500 g for 5 min, released, the angle it recovers to out of 180): untreated
+# woven cotton recovers roughly 40-90 deg, resin-finished more. No terry towel measurement was
+# found: woven cotton is the nearest measured class. 85 1/m recovers 83 deg on a 10 mm grid
+# (54 deg on a 5 mm one, at 1/2400 s: tests/backends/test_towel_plastic.py), inside that range, and
+# stays above the 67 1/m of Peirce's 6 cm cantilever (2 / c), which must not yield.
+bending_yield_curvature_per_m: 85.0
 # Stretch and shear: typical Kawabata (KES-FB1) figures for the class of fabric, not a
 # measurement of one towel. Tension per width per unit strain: 4.9 N/cm over the KES-FB1 extension EMT at 500 gf/cm;
 # terry EMT ~10 % (loops straighten), woven cotton 3-5 %: 490 N/m / 0.10.

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -14,11 +15,12 @@ wp = pytest.importorskip("warp")
 import yaml  # noqa: E402
 
 from backends.sapien.workcell import slide_palms  # noqa: E402
+from backends.sim.cloth_health import sink_limit  # noqa: E402
 from backends.warp_cloth.bench import bench_cloth  # noqa: E402
 from backends.warp_cloth.cantilever import hang_flap  # noqa: E402
 from backends.warp_cloth.cloth import WarpCloth  # noqa: E402
 from backends.warp_cloth.params import ClothParams, Finger  # noqa: E402
-from flatten.cloth import ClothSpec, cantilever_chord_angle, peirce_bending_length, pressed_stack_motion  # noqa: E402
+from flatten.cloth import GRAVITY, ClothSpec, cantilever_chord_angle, peirce_bending_length, pressed_stack_motion  # noqa: E402
 from flatten.operators import CrumpleMotion, Palm, PalmGesture  # noqa: E402
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
@@ -195,7 +197,8 @@ def test_the_elastica_reads_back_peirces_bending_length():
 
 
 SPRINGS_TOO_SOFT = pytest.mark.xfail(
-    strict=True, reason="the skip-one bending springs have no stiffness at the few degrees a hinge turns in a drape "
+    strict=True, raises=AssertionError,
+    reason="the skip-one bending springs have no stiffness at the few degrees a hinge turns in a drape "
     "(energy ~ t^4, matched to the cloth at a right angle): the flap hangs at 87.7 deg, a bending length of 0.96 cm "
     "against the towel's 3 cm")
 
@@ -221,7 +224,8 @@ def test_a_cantilevered_flap_droops_as_peirces_test_says(bending):
 
 
 SPRINGS_SUBSTEP_DEPENDENT = pytest.mark.xfail(
-    strict=True, reason="the skip-one springs' stiffness at small angles is the discretisation's: the cantilever "
+    strict=True, raises=AssertionError,
+    reason="the skip-one springs' stiffness at small angles is the discretisation's: the cantilever "
     "reads 0.96 cm at the engine's 1/1200 s, 0.76 cm at 1/2400 s and 0.60 cm at 1/4800 s (cloth_convergence.py)")
 
 
@@ -266,28 +270,32 @@ def test_a_palm_push_rucks_a_flat_towel_on_hinges():
     assert cloth.health() is None
 
 
-def test_a_folded_towel_bending_on_hinges_comes_to_rest():
-    """Coulomb friction, the table's, the layers' and the yarns' in bending alike, only takes
-    energy out: a towel left alone on the table stops. A corner laid 25 cm along the diagonal
-    (a flap 12.5 cm deep, four bending lengths: the heavy elastica's loop of a few c fits, so the
-    fold stays) keeps its fold, and 5 s after the hand let go every vertex is slower than the
-    2 mm/s below which the SAPIEN cell calls the towel at rest (the loop settles for 3-4 s: 3 s
-    after, its fastest vertex still moved 8 mm/s at the hinges' 1/2400 s, 1.4 at 1/1200 s; 5 s
-    after, 1.1 mm/s). (The hysteresis acting without Dahl's spring,
-    a hinge held rigid up to its friction, kept such a towel moving at a median 44 mm/s after
-    3 s, its flap's tip walking 7 cm.)"""
-    cloth = WarpCloth(ClothParams.from_spec(ClothSpec(), bending="hinges"), center_xy=(0.0, 0.0), table_z=0.0)
-    cloth.reset_flat()
-    fold_corner(cloth, reach=0.25, settle=5.0)
-    x0 = cloth.positions()
-    cloth.step(DT)
-    speed = np.linalg.norm(cloth.positions() - x0, axis=1) / DT
-    r = cloth.coverage_area() / cloth.flat_area()
-    print(f"\nhinges, corner folded 25 cm: R {r:.3f}, loop {x0[:, 2].max() * 1000:.0f} mm high, after 5 s the fastest "
-          f"vertex moves {speed.max() * 1000:.2f} mm/s (median {np.median(speed) * 1000:.3f})")
-    assert speed.max() < 0.002
-    assert r < 0.9  # the fold stayed
-    assert cloth.health() is None
+@pytest.mark.slow
+def test_a_folded_corner_let_go_on_hinges_opens_and_comes_to_rest_alike_at_half_the_substep():
+    """A corner laid 25 cm along the diagonal and let go, not pressed: its loop bends a few
+    bending lengths wide (curvature ~ 1/c = 33 1/m), below the towel's yield curvature
+    (cloth.bending_yield_curvature_per_m, 85 1/m), so nothing sets and the loop's elastic moment
+    lays the flap back (R back above 0.99); Coulomb friction only takes energy out, so 5 s after
+    the hand let go every vertex is slower than the 2 mm/s below which the SAPIEN cell calls the
+    towel at rest. The same at the hinges' substep and at half of it: the outcome is the
+    physics', not the solver's (a pressed fold, which does set, is tests/backends/test_towel_plastic.py's)."""
+    outcomes = []
+    for halve in (False, True):
+        params = ClothParams.from_spec(ClothSpec(), bending="hinges")
+        params = ClothParams.from_spec(ClothSpec(), bending="hinges", substep_dt=params.substep_dt / (2 if halve else 1))
+        cloth = WarpCloth(params, center_xy=(0.0, 0.0), table_z=0.0)
+        cloth.reset_flat()
+        fold_corner(cloth, reach=0.25, settle=5.0)
+        x0 = cloth.positions()
+        cloth.step(DT)
+        speed = np.linalg.norm(cloth.positions() - x0, axis=1) / DT
+        r = cloth.coverage_area() / cloth.flat_area()
+        print(f"\nhinges at 1/{1 / params.substep_dt:.0f} s, corner folded 25 cm and let go: R {r:.3f}, after 5 s "
+              f"the fastest vertex moves {speed.max() * 1000:.2f} mm/s")
+        assert cloth.health() is None
+        assert speed.max() < 0.002
+        outcomes.append(r > 0.99)
+    assert outcomes == [True, True]
 
 
 def test_dahl_ratio_sets_the_stiffness_of_the_hinges_friction_spring():
@@ -419,38 +427,50 @@ def middle_row_length(cloth: WarpCloth) -> float:
     return float(row.max() - row.min())
 
 
-def test_a_drag_away_from_a_ruck_opens_it_as_the_towel_begins_to_slide():
-    """Coulomb: the cloth between the finger and the ruck is carried (grip headroom 3.4 N). The
-    cloth beyond the ruck (most of the towel) slides only once the pull exceeds its friction,
-    ~0.1 N. Opening the ruck costs its bending hysteresis: a yield moment HB = 40/m x B =
-    4.2e-3 N m/m over a ~1 cm radius across the 0.35 m width, ~0.15 N, about the same. So the
-    finger shares its 5 cm between opening the ruck and sliding the towel: R rises by a good
-    part of what the push took (> 25 %), at least a quarter of the slack is taken up, and the
-    cloth beyond moves less than the drag. (A purely elastic ruck, ~0.02 N to open, would open
-    first and whole; a drag much longer than the slack slides the towel in any case.) What the
-    push leaves is measured: the palm lifts and the ruck springs partly back."""
+def crest_height(x: np.ndarray, table_z: float, thickness: float) -> float:
+    """The ruck's height: the highest vertex above where a vertex lying flat sits."""
+    return float(x[:, 2].max() - table_z - thickness / 2)
+
+
+def test_a_drag_away_from_a_ruck_slides_the_towel_once_the_crest_holds_more_than_the_table():
+    """Coulomb, with the towel's numbers. The finger grips with (1.1 - 0.26) x 4 N = 3.4 N to
+    spare: it carries the cloth under it whatever the cloth pulls back. The cloth beyond the
+    ruck, L_b of the towel's length, slides once the pull across the ruck reaches its friction,
+    0.26 q L_b per unit width (q = 3.92 N/m^2; ~0.25 N/m for L_b ~ 25 cm, 0.09 N over the 0.35 m,
+    the whole towel's 0.125 N at most). The pull T opens the ruck by bending its crest, height
+    h, with the moment T h; the bending hysteresis holds a bend up to HB = 40 1/m x B =
+    4.2e-3 N m/m (2HB/B = 80 1/m), and a bend that has yielded one way (the push) unbends only
+    at HB. So the ruck opens while T h >= HB at T below the table's hold, i.e. while its crest
+    stands higher than h* = HB / (0.26 q L_b) (~17 mm); below h* the pull reaches the cloth
+    beyond first and the towel slides with the finger, the ruck kept. Predicted: the ruck keeps
+    at least half of min(h0, h*) after a 5 cm drag, and the cloth beyond moves by the drag less
+    what the ruck gave back (within 20 %). An elastic ruck (HB = 0: h* = 0) opens whole first."""
+    spec = ClothSpec()
     cloth = WarpCloth(ClothParams())
     cloth.reset_flat()
-    full = cloth.flat_area()
+    thickness = cloth.params.thickness
     ruck_x = push_ruck(cloth)
-    r_push = cloth.coverage_area() / full
-    slack = cloth.params.size_m - middle_row_length(cloth)
     x1 = cloth.positions()
-    start = (0.5 * (x1[:, 0].min() + ruck_x), 0.0)
-    drag = 0.05
-    press_drag(cloth, start, (-1.0, 0.0), drag)
-    r_drag = cloth.coverage_area() / full
+    h0 = crest_height(x1, cloth.table_z, thickness)
+    slack = cloth.params.size_m - middle_row_length(cloth)
     beyond = x1[:, 0] > ruck_x + 0.03
-    moved = float(np.linalg.norm((cloth.positions() - x1)[beyond, :2], axis=1).mean())
-    print(f"\n5 cm push: ruck at x {ruck_x:.3f} m, slack left {slack * 1000:.1f} mm, R {r_push:.3f}; a {drag * 100:.0f} cm "
-          f"drag: R {r_drag:.3f} ({(r_drag - r_push) / (1 - r_push):.0%} of the loss back), slack left "
-          f"{(cloth.params.size_m - middle_row_length(cloth)) * 1000:.1f} mm, cloth beyond the ruck moved "
-          f"{moved * 1000:.1f} mm")
+    length_beyond = float(x1[beyond, 0].max() - x1[beyond, 0].min())
+    hb = spec.bending_hysteresis_per_m / 2.0 * spec.flexural_rigidity_nm
+    h_star = hb / (spec.friction_table * spec.areal_density_kg_m2 * GRAVITY * length_beyond)
+    drag = 0.05
+    press_drag(cloth, (0.5 * (x1[:, 0].min() + ruck_x), 0.0), (-1.0, 0.0), drag)
+    x2 = cloth.positions()
+    h1 = crest_height(x2, cloth.table_z, thickness)
     slack_after = cloth.params.size_m - middle_row_length(cloth)
-    assert r_push < 0.995 and slack > 0.002  # the push left a ruck
-    assert r_drag - r_push > 0.25 * (1 - r_push)
-    assert slack - slack_after >= 0.25 * slack
-    assert moved < drag
+    moved = float(np.linalg.norm((x2 - x1)[beyond, :2], axis=1).mean())
+    opened = slack - slack_after
+    print(f"\n5 cm push: ruck at x {ruck_x:.3f} m, crest {h0 * 1000:.1f} mm, slack {slack * 1000:.1f} mm; "
+          f"h* {h_star * 1000:.1f} mm (L_b {length_beyond * 100:.1f} cm); a {drag * 100:.0f} cm drag: crest "
+          f"{h1 * 1000:.1f} mm, slack {slack_after * 1000:.1f} mm, the cloth beyond moved {moved * 1000:.1f} mm "
+          f"(the drag less what the ruck gave back: {(drag - opened) * 1000:.1f} mm)")
+    assert h0 > thickness and slack > 0.002  # the push left a ruck
+    assert h1 >= 0.5 * min(h0, h_star)
+    assert moved == pytest.approx(drag - opened, rel=0.2)
     assert cloth.health() is None
 
 
@@ -637,10 +657,16 @@ def test_health_reports_far_vertex(cloth):
 
 
 def test_health_reports_sinking_and_overstretch(cloth):
-    x = cloth.positions()
-    x[3, 2] = -0.05
-    cloth.set_positions(x)
-    assert "below" in cloth.health()
+    """A vertex deeper than one cloth thickness below the table top is sinking
+    (backends/sim/cloth_health.py sink_limit); one just above that depth is the contact's give."""
+    limit = sink_limit(cloth.params.thickness)
+    assert cloth.params.sink_tolerance == pytest.approx(limit)
+    for depth, sinking in [(0.9 * limit, False), (1.1 * limit, True), (0.05, True)]:
+        cloth.reset_flat()
+        x = cloth.positions()
+        x[3, 2] = cloth.table_z - depth
+        cloth.set_positions(x)
+        assert ("below" in (cloth.health() or "")) == sinking, depth
     cloth.reset_flat()
     x = cloth.positions()
     x[3] += [0.0, 0.0, 0.1]  # a single vertex 0.1 m up: its edges are ~11x rest length
@@ -648,18 +674,44 @@ def test_health_reports_sinking_and_overstretch(cloth):
     assert "stretched" in cloth.health()
 
 
-def test_absurd_params_are_caught():
-    # a stiff fall at the speed limit into a soft, damping-free cloth: whatever it does,
-    # health() has to say so or the state has to stay sane
-    p = ClothParams(stretch_compliance=10.0, shear_compliance=10.0, bend_compliance=10.0, damping=0.0,
-                    max_speed=100.0)
+def sane(cloth: WarpCloth) -> bool:
+    """The state as the health check's limits define it, read off the positions directly."""
+    p, x = cloth.params, cloth.positions()
+    if not np.isfinite(x).all():
+        return False
+    n = p.resolution
+    grid = x.reshape(n, n, 3)
+    edges = np.concatenate([np.linalg.norm(np.diff(grid, axis=0), axis=2).ravel(),
+                            np.linalg.norm(np.diff(grid, axis=1), axis=2).ravel()])
+    return bool(x[:, 2].min() - cloth.table_z >= -p.sink_tolerance
+                and np.hypot(x[:, 0] - cloth.center_xy[0], x[:, 1] - cloth.center_xy[1]).max() <= p.blowup_distance
+                and edges.max() / p.spacing <= p.max_stretch_ratio)
+
+
+# a soft, damping-free cloth; the state it is thrown into decides whether it survives
+ABSURD = dict(stretch_compliance=10.0, shear_compliance=10.0, bend_compliance=10.0, damping=0.0)
+
+
+@pytest.mark.parametrize("throw", ["fall", "fling"])
+def test_absurd_params_are_caught(throw):
+    """health() is None exactly when the state is sane. A fall at 50 m/s is clamped to the speed
+    limit and the table stops it: sane, and health() says nothing. One vertex flung sideways at
+    1000 m/s with no speed limit leaves the soft cloth's edges 100x their rest length after
+    three steps: health() must say so."""
+    p = ClothParams(**ABSURD, max_speed=100.0 if throw == "fall" else 1e4)
     c = WarpCloth(p)
     c.reset_flat()
-    c.set_positions(c.positions(), velocities=np.tile([0.0, 0.0, -50.0], (c.n_vertices, 1)))
-    for _ in range(30):
+    v = np.zeros((c.n_vertices, 3))
+    if throw == "fall":
+        v[:, 2] = -50.0
+    else:
+        v[7] = [1000.0, 0.0, 0.0]
+    c.set_positions(c.positions(), velocities=v)
+    for _ in range(30 if throw == "fall" else 3):
         c.step(DT)
-    x = c.positions()
-    assert c.health() is not None or (np.isfinite(x).all() and x[:, 2].min() > -0.01)
+    print(f"\n{throw}: health {c.health()}")
+    assert sane(c) == (throw == "fall")
+    assert (c.health() is None) == sane(c)
 
 
 def test_bad_step_arguments(cloth):
@@ -705,10 +757,27 @@ def test_one_launch_for_all_colours_on_the_cpu_is_the_same_sweep(bending):
     np.testing.assert_array_equal(fused.positions(), coloured.positions())
 
 
-def test_bench_prints_speed():
+def test_bench_prints_speed(monkeypatch):
+    """The speed is printed, not asserted (it is the machine's); what is asserted is that the
+    figure times what it says: every cloth step of the simulated second, and nothing else."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+    timed = []
+    step = WarpCloth.step
+
+    def clocked(self, *args, **kwargs):
+        t = time.perf_counter()
+        step(self, *args, **kwargs)
+        timed.append(time.perf_counter() - t)
+
+    monkeypatch.setattr(WarpCloth, "step", clocked)
+    t0 = time.perf_counter()
     r = bench_cloth(seconds=1.0)
+    outside = time.perf_counter() - t0
     print(f"\ncloth 40x40 on {r['device']}: {r['wall_per_sim_second']:.3f} s wall per simulated second "
           f"({r['sim_seconds_per_wall_second']:.1f} simulated s per wall s)")
     assert r["health"] is None
-    assert r["wall_per_sim_second"] > 0
+    # what the figures claim: the steps of 1 s at 60 Hz, inside the bench's clock, inside ours
+    assert r["sim_seconds"] == pytest.approx(1.0) and len(timed) == 1 + 60
+    assert sum(timed[1:]) <= r["wall_seconds"] <= outside
+    assert r["wall_per_sim_second"] == pytest.approx(r["wall_seconds"] / r["sim_seconds"])
+    assert r["sim_seconds_per_wall_second"] == pytest.approx(1.0 / r["wall_per_sim_second"])

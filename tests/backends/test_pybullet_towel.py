@@ -20,9 +20,10 @@ from conftest import REPO
 pytest.importorskip("pybullet")
 
 from backends.pybullet.cloth import BulletCloth  # noqa: E402
-from backends.pybullet.cloth_params import STATIC_GAIN_BY_DENSITY, BulletClothParams  # noqa: E402
+from backends.pybullet.cloth_params import BULLET_SINK_LIMIT, STATIC_GAIN_BY_DENSITY, BulletClothParams  # noqa: E402
 from backends.pybullet.workcell import BulletOperatorSteps  # noqa: E402
-from flatten.cloth import ClothSpec, pressed_stack_motion  # noqa: E402
+from backends.sim.cloth_health import HealthLimits, cloth_fault, sink_limit  # noqa: E402
+from flatten.cloth import GRAVITY, ClothSpec, pressed_stack_motion  # noqa: E402
 from flatten.operators import (  # noqa: E402
     CrumpleMotion,
     CrumpleStyle,
@@ -168,39 +169,62 @@ def push_ruck(cloth: BulletCloth, push_m: float = 0.05) -> float:
     return float(x[:, 0].reshape(n, n)[:, col].mean())
 
 
-def test_a_drag_away_from_a_ruck_opens_it_and_the_cloth_beyond_stays():
-    """Coulomb: the cloth between the ruck and the pushed edge is light (~6 cm of towel,
-    ~0.08 N to slide); the finger carries it (grip headroom 3.4 N). Pulling it away from the
-    ruck lifts the ruck's cloth off the cloth beyond, which the table holds (0.26 of the weight
-    of most of the towel, ~0.1 N, 0.3 N before it breaks away in Bullet) against the ruck's
-    small pull: the ruck opens, R gets back most of what the push took, and the cloth lying on
-    the table beyond the ruck stays put (its nodes move < 1 cm). The drag is 3/4 of the slack
-    the ruck holds (measured along the middle row; in Bullet the last of it lies in the ruck's
-    feet and a ripple by the holding palm): a longer one goes on to slide the whole towel, as
-    Coulomb says."""
+def crest_height(x: np.ndarray, table_z: float, thickness: float) -> float:
+    """The ruck's height: the highest node above where a node lying flat sits."""
+    return float(x[:, 2].max() - table_z - thickness / 2)
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="Bullet's cloth has no bending hysteresis (and its bending springs are FOLD_BENDING_SCALE "
+                   "1/64 of the towel's): nothing holds the crest, so the ruck opens whole before the cloth beyond "
+                   "slides, where the towel's HB keeps it")
+def test_a_drag_away_from_a_ruck_slides_the_towel_once_the_crest_holds_more_than_the_table():
+    """Coulomb, with the towel's numbers, as for SAPIEN's towel (tests/backends/test_cloth_physics.py,
+    the test of this name). The finger grips with (1.1 - 0.26) x 4 N = 3.4 N to spare: it
+    carries the cloth under it whatever the cloth pulls back. The cloth beyond the ruck, L_b of
+    the towel's length, slides once the pull across the ruck reaches its friction, 0.26 q L_b per
+    unit width (q = 3.92 N/m^2; the whole towel's 0.125 N at most). The pull T opens the ruck by
+    bending its crest, height h, with the moment T h; the bending hysteresis holds a bend up to
+    HB = 40 1/m x B = 4.2e-3 N m/m (2HB/B = 80 1/m). So the ruck opens while its crest stands
+    higher than h* = HB / (0.26 q L_b) (~17 mm); below h* the pull reaches the cloth beyond
+    first and the towel slides with the finger, the ruck kept. Predicted: the ruck keeps at
+    least half of min(h0, h*) after a 5 cm drag, and the cloth beyond moves by the drag less
+    what the ruck gave back (within 20 %)."""
     cloth = towel()
+    thickness = cloth.params.thickness
     ruck_x = push_ruck(cloth)
-    r_push = r_of(cloth)
     x1 = cloth.positions()
-    # lying on the table past the ruck (the ruck is skewed: a node 3 cm past its highest column
-    # can still be in it, 17 mm up, and it moves as the ruck opens)
-    beyond = (x1[:, 0] > ruck_x + 0.03) & (x1[:, 2] - cloth.table_z < 1.5 * cloth.params.thickness)
+    h0 = crest_height(x1, cloth.table_z, thickness)
     n = cloth.grid_shape[0]
-    row = x1.reshape(n, n, 3)[n // 2, :, 0]
-    slack = cloth.params.size_m - float(row.max() - row.min())  # what the ruck holds along the push
-    drag = 0.75 * slack
+
+    def slack_of(x: np.ndarray) -> float:  # what the ruck holds along the push (the middle row)
+        row = x.reshape(n, n, 3)[n // 2, :, 0]
+        return cloth.params.size_m - float(row.max() - row.min())
+
+    slack = slack_of(x1)
+    beyond = x1[:, 0] > ruck_x + 0.03
+    length_beyond = float(x1[beyond, 0].max() - x1[beyond, 0].min())
+    hb = SPEC.bending_hysteresis_per_m / 2.0 * SPEC.flexural_rigidity_nm
+    h_star = hb / (SPEC.friction_table * SPEC.areal_density_kg_m2 * GRAVITY * length_beyond)
+    drag = 0.05
     press_drag(cloth, (0.5 * (x1[:, 0].min() + ruck_x), CENTRE[1]), (-1.0, 0.0), drag)
-    r_drag = r_of(cloth)
-    moved = np.linalg.norm((cloth.positions() - x1)[beyond, :2], axis=1)
-    back = (r_drag - r_push) / (1.0 - r_push)
-    print(f"\n5 cm push: ruck at x {ruck_x:.3f} m, slack {slack * 1000:.1f} mm, R {r_push:.3f}; a {drag * 1000:.1f} mm drag "
-          f"away from it: R {r_drag:.3f} "
-          f"({back:.0%} of the loss back); the cloth beyond the ruck ({beyond.sum()} nodes) moved "
-          f"{moved.mean() * 1000:.1f} mm on average, {moved.max() * 1000:.1f} mm at most")
-    assert r_push < 0.99 and slack > 0.005  # the push left a ruck
-    assert back > 0.5
-    assert moved.max() < 0.01
-    assert cloth.health() is None
+    x2 = cloth.positions()
+    h1 = crest_height(x2, cloth.table_z, thickness)
+    slack_after = slack_of(x2)
+    moved = float(np.linalg.norm((x2 - x1)[beyond, :2], axis=1).mean())
+    opened = slack - slack_after
+    print(f"\n5 cm push: ruck at x {ruck_x:.3f} m, crest {h0 * 1000:.1f} mm, slack {slack * 1000:.1f} mm; "
+          f"h* {h_star * 1000:.1f} mm (L_b {length_beyond * 100:.1f} cm); a {drag * 100:.0f} cm drag: crest "
+          f"{h1 * 1000:.1f} mm, slack {slack_after * 1000:.1f} mm, the cloth beyond moved {moved * 1000:.1f} mm "
+          f"(the drag less what the ruck gave back: {(drag - opened) * 1000:.1f} mm)")
+    # what Bullet meets fails the test outright (pytest.fail is no AssertionError: the xfail does not hide it)
+    if not (h0 > thickness and slack > 0.002):
+        pytest.fail("the push left no ruck")
+    if cloth.health() is not None:
+        pytest.fail(cloth.health())
+    if moved != pytest.approx(drag - opened, rel=0.2):
+        pytest.fail("the finger did not carry the cloth it pinched")
+    assert h1 >= 0.5 * min(h0, h_star)  # Bullet's limit: the crest, held by no hysteresis, opens whole
     cloth.close()
 
 
@@ -277,16 +301,48 @@ def test_layers_never_pass_through_each_other():
     cloth.close()
 
 
-@pytest.mark.xfail(strict=True, reason="Bullet lets a wrinkled towel's nodes through the table while it slides "
-                   "(5.0 mm deep during the drag on the cell's table, 12.9 mm on the old smaller one, back on the "
-                   "table after it; its conjugate-gradient step holds "
-                   "only static contacts): see backends/pybullet/cloth_params.py from_spec. At dt = 1/480 s this "
-                   "drag stays on the table, but a whole heavy trial at 1/480 s still sank (experiments/paper-study)")
+def test_bullets_sink_limit_is_bullets_own_and_the_depth_it_reaches_is_reported():
+    """The towel's sink limit is one thickness (backends/sim/cloth_health.py sink_limit: 3 mm).
+    Bullet's drags put nodes deeper (5.0 mm on heavy wrinkles: the strict xfail below), so its
+    health check fails a trial only past BULLET_SINK_LIMIT, Bullet's, and the cloth reports the
+    depth a node reached since the last capture. A node set 8 mm under the table top is 5 mm
+    under it after one step: healthy by Bullet's limit, sinking by the towel's, and reported
+    once (then none, until a step sinks one again)."""
+    assert BULLET_SINK_LIMIT > sink_limit(SPEC.thickness_m)
+    cloth = towel()
+    assert cloth.params.sink_tolerance == BULLET_SINK_LIMIT
+    assert cloth.take_deepest_sink_mm() == 0.0  # laid flat: nothing went through
+    x = cloth.positions()
+    x[len(x) // 2 + 3, 2] = cloth.table_z - 0.008
+    cloth.set_positions(x)
+    cloth.step(force=True)
+    y = cloth.positions()
+    depth = cloth.table_z - y[:, 2].min()
+    towel_limits = HealthLimits(cloth.params.blowup_distance, sink_limit(SPEC.thickness_m), cloth.params.max_stretch_ratio)
+    print(f"\na node 8 mm under the table top is {depth * 1000:.1f} mm under it after a step; Bullet's limit "
+          f"{BULLET_SINK_LIMIT * 1000:.0f} mm, the towel's {sink_limit(SPEC.thickness_m) * 1000:.0f} mm")
+    assert sink_limit(SPEC.thickness_m) < depth < BULLET_SINK_LIMIT
+    assert cloth.health() is None
+    assert cloth_fault(y, cloth.center_xy, cloth.table_z, (cloth._edge_i, cloth._edge_j), cloth._rest_len,
+                       towel_limits, (cloth.table_x, cloth.table_y)).startswith("cloth sank through the table")
+    assert cloth.take_deepest_sink_mm() == pytest.approx(depth * 1000)
+    assert cloth.take_deepest_sink_mm() == 0.0
+    cloth.close()
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="Bullet's limit: it lets a wrinkled towel's nodes through the table while it slides "
+                   "(5.0 mm deep during the drag on the cell's table, 1.7 thicknesses; 12.9 mm on the old smaller one, "
+                   "back on the table after it; its conjugate-gradient step holds "
+                   "only static contacts): see backends/pybullet/cloth_params.py from_spec, BULLET_SINK_LIMIT. At "
+                   "dt = 1/480 s this drag stays on the table, but a whole heavy trial at 1/480 s still sank "
+                   "(experiments/paper-study)")
 def test_a_drag_on_a_heavily_wrinkled_towel_stays_healthy():
     """The operator's heaviest gestures (operator=heavy, trial 0's seed: a squeeze and pushes
     of 7-12 cm) leave rucks and folds; a press near the middle dragged 8 cm outward pulls them
     (at most the whole towel's 0.125 N, within the grip's 3.4 N): the cloth stays whole, no node
-    goes through the table, no edge stretches past 2x."""
+    goes through the table deeper than the towel's thickness (the sink limit of a towel,
+    backends/sim/cloth_health.py), no edge stretches past 2x."""
     cloth = towel()
     raw = yaml.safe_load((REPO / "conf" / "operator" / "heavy.yaml").read_text())
     style = CrumpleStyle(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
@@ -314,18 +370,26 @@ def test_a_drag_on_a_heavily_wrinkled_towel_stays_healthy():
         worst["sink"] = max(worst["sink"], float(cloth.table_z - y[:, 2].min()))
 
     cloth._step_world = watched
+    cloth.take_deepest_sink_mm()  # the drag's depth, from none
     top = int(np.argmax(np.where(np.hypot(*(x[:, :2] - centroid).T) < 0.03, x[:, 2], -np.inf)))
     press_drag(cloth, x[top, :2], (1.0, 0.0), 0.08)
     print(f"\nheavy wrinkles: R {r_wrinkled:.3f}; an 8 cm drag from near the middle: R {r_of(cloth):.3f}, worst stretch "
           f"{worst['stretch']:.2f}x, deepest node {worst['sink'] * 1000:.1f} mm below the table, health {cloth.health()}")
-    assert r_wrinkled < 0.95
-    assert cloth.health() is None
-    assert worst["stretch"] < 2.0
-    assert worst["sink"] < 0.005
+    # what Bullet meets fails the test outright (pytest.fail is no AssertionError: the xfail does not hide it)
+    if cloth.take_deepest_sink_mm() != pytest.approx(worst["sink"] * 1000):
+        pytest.fail("the cloth's reported depth is not its deepest node's")
+    if not r_wrinkled < 0.95:
+        pytest.fail("the heavy gestures left the towel nearly flat")
+    if cloth.health() is not None:
+        pytest.fail(cloth.health())
+    if not worst["stretch"] < 2.0:
+        pytest.fail(f"an edge stretched {worst['stretch']:.2f}x")
+    assert worst["sink"] < sink_limit(SPEC.thickness_m)  # Bullet's limit: its sliding contacts let nodes through
     cloth.close()
 
 
-@pytest.mark.xfail(strict=True, reason="Bullet's cloth blows up where it hangs over its table box's edge (nodes "
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="Bullet's cloth blows up where it hangs over its table box's edge (nodes "
                    "1e5 m away within 1 s); in the PyBullet study all 7 sim_unstable trials had the towel at the table's edge")
 def test_a_towel_laid_over_the_table_edge_hangs_down_and_stays_healthy():
     """Bullet's table is a box with edges. A towel laid with 5 cm past the edge nearest the robot
@@ -346,6 +410,6 @@ def test_a_towel_laid_over_the_table_edge_hangs_down_and_stays_healthy():
     print(f"\nover the edge: {past.sum()} nodes past it, the lowest {drop * 1000:.1f} mm below the top; "
           f"the rest moved {slid * 1000:.1f} mm; health {cloth.health()}")
     assert cloth.health() is None
-    assert past.sum() >= 25 and drop > 0.02  # it hangs (deeper than the sink check's 10 mm)
+    assert past.sum() >= 25 and drop > 0.02  # it hangs (deeper than Bullet's sink limit, BULLET_SINK_LIMIT)
     assert slid < 0.01
     cloth.close()

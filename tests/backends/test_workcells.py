@@ -232,8 +232,8 @@ def test_cloth_is_stepped_only_while_something_moves_it(cell):
 
 
 def test_segmentation_matches_the_exact_mask(cell):
-    if cell.name != "pybullet":
-        pytest.skip("only PyBullet's ground truth has the exact mask (its segmentation buffer)")
+    """The ground truth's mask is the renderer's own (PyBullet's segmentation buffer, SAPIEN's
+    entity-id picture): the colour segmentation must find the flat cloth in it."""
     cell.operator_steps.make_flat()
     frame = cell.observe()
     exact = cell.truth.ground_truth()["mask"]
@@ -321,6 +321,9 @@ def test_quick_trial_end_to_end(backend, method, overrides, tmp_path):
     # the whole cloth's R at every capture; the wrinkled cloth lies in the middle of the view
     assert len(saved["cloth_relative_coverage"]) == len(saved["relative_coverage"]) == len(saved["cloth_in_view"])
     assert all(0.0 < s <= 1.0 for s in saved["cloth_in_view"])
+    # how deep the towel went through the table before each capture, reported beside the health check
+    assert len(saved["table_penetration_mm"]) == len(saved["relative_coverage"])
+    assert all(0.0 <= d < 10.0 for d in saved["table_penetration_mm"])
     assert abs(saved["cloth_relative_coverage"][0] - saved["relative_coverage"][0]) < 0.05
     for action in saved["actions"]:
         assert len(action["pixel"]) == 2 and len(action["start_base"]) == 3
@@ -582,3 +585,15 @@ def test_a_view_that_takes_in_the_robots_base_counts_only_the_towel(cell):
           "with the towel's colour")
     assert plain > 1.05
     assert gated == pytest.approx(1.0, abs=0.005)
+
+
+def test_each_capture_reports_how_deep_the_towel_went_through_the_table(cell):
+    """A flat towel at rest lies on the table: no vertex goes through it (0 mm, within the
+    contact's rounding), and a second read right after starts again from none; the trial records
+    the figure per capture (results.json's table_penetration_mm) beside the health check."""
+    cell.operator_steps.make_flat()
+    cell.observe()
+    first = cell.truth.deepest_sink_mm()
+    second = cell.truth.deepest_sink_mm()
+    print(f"\n{cell.name}: deepest through the table since the last read {first:.2f} mm, then {second:.2f} mm")
+    assert 0.0 <= first < 1.0 and second == 0.0

@@ -1,0 +1,86 @@
+"""The crease-recovery test (AATCC 66 / ISO 2313) on the Warp cloth: a strip folded flat in
+half, held folded under its load, released with one leg clamped and the other free; the angle
+the free leg recovers to (0: still folded flat, 180: flat again). As in the standard's
+instrument, which turns so that the free leg hangs plumb, gravity puts no moment on the crease:
+the test cloth is weightless (ClothParams.gravity 0), in the air."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .cantilever import CONTROL_DT
+from .cloth import WarpCloth
+
+
+def folded_in_half(flat: np.ndarray, gap: float, line_x: float | None = None) -> np.ndarray:
+    """The flat cloth folded along x = line_x (its middle where None): the cloth beyond laid
+    back over the rest, `gap` above it, round a crease of radius gap / 2 (the layers' gap)."""
+    x = flat.copy()
+    mid = 0.5 * (flat[:, 0].min() + flat[:, 0].max()) if line_x is None else line_x
+    s = flat[:, 0] - mid  # arc length from the fold line
+    r = 0.5 * gap
+    bend = (s > 0) & (s <= math.pi * r)
+    top = s > math.pi * r
+    x[bend, 0] = mid + r * np.sin(s[bend] / r)
+    x[bend, 2] += r * (1.0 - np.cos(s[bend] / r))
+    x[top, 0] = mid - (s[top] - math.pi * r)
+    x[top, 2] += gap
+    return x
+
+
+def crease_recovery(cloth: WarpCloth, hold_s: float = 2.0, recover_s: float = 3.0) -> float:
+    """Folds the (weightless) cloth flat in half, holds both legs (the load) for `hold_s`, then
+    releases the upper leg with the lower one clamped; returns the recovery angle (deg) after
+    `recover_s`: the angle between the lower leg and the chord from the crease to the middle of
+    the free leg's tip."""
+    flat = cloth.rest_positions() + [0.0, 0.0, 0.3]
+    h = cloth.params.spacing
+    s = flat[:, 0] - 0.5 * (flat[:, 0].min() + flat[:, 0].max())
+    x = folded_in_half(flat, cloth.params.self_collision_distance)
+    cloth.set_positions(x)
+    legs = np.nonzero(np.abs(s) > 1.5 * h)[0]  # all but the crease's own hinges: the press
+    lower = np.nonzero(s < -1.5 * h)[0]
+    for ids, seconds in ((legs, hold_s), (lower, recover_s)):
+        cloth.release()
+        for _ in range(round(seconds / CONTROL_DT)):
+            cloth.grab(ids, x[ids])
+            cloth.step(CONTROL_DT)
+    cloth.release()
+    y = cloth.positions()
+    middle = np.abs(flat[:, 1] - flat[:, 1].mean()) < 0.25 * (flat[:, 1].max() - flat[:, 1].min())
+    tip = middle & (s > s.max() - 1e-6)
+    crease = middle & (np.abs(s) < 0.5 * h + 1e-6)  # odd resolutions: the fold line is a grid line
+    chord = y[tip].mean(axis=0) - y[crease].mean(axis=0)
+    along = np.array([-1.0, 0.0, 0.0])  # the lower leg runs from the crease towards -x
+    cos = float(np.dot(chord, along) / np.linalg.norm(chord))
+    return math.degrees(math.acos(np.clip(cos, -1.0, 1.0)))  # 0 along the lower leg: still folded
+
+
+def plastic_set(cloth: WarpCloth) -> float:
+    """The largest curvature (1/m) any hinge's rest state has moved from the flat cloth's."""
+    if not cloth._hinges:
+        return 0.0
+    off, h = cloth._bend_offset, cloth.params.spacing
+    moved = cloth._crest.numpy()[off:] - cloth._crest_flat.numpy()[off:]
+    return float(np.abs(moved).max()) / h ** 2
+
+
+def pressed_fold(cloth: WarpCloth, flap_m: float, press_s: float = 1.0, settle_s: float = 3.0) -> float:
+    """The cloth's last `flap_m` along x folded back over it on the table, pressed flat (the
+    flap held where it lies: a palm) for `press_s`, then left `settle_s`; returns how far (m)
+    the flap's tip moved from where the palm left it."""
+    flat = cloth.positions()
+    line = flat[:, 0].max() - flap_m
+    x = folded_in_half(flat, cloth.params.self_collision_distance, line_x=line)
+    cloth.set_positions(x)
+    flap = np.nonzero(flat[:, 0] > line + 1.5 * cloth.params.spacing)[0]
+    for _ in range(round(press_s / CONTROL_DT)):
+        cloth.grab(flap, x[flap])
+        cloth.step(CONTROL_DT)
+    cloth.release()
+    for _ in range(round(settle_s / CONTROL_DT)):
+        cloth.step(CONTROL_DT)
+    tip = flat[:, 0] > flat[:, 0].max() - 1e-6
+    return float(np.linalg.norm(cloth.positions()[tip] - x[tip], axis=1).max())

@@ -1,0 +1,122 @@
+"""Plastic set at creases on the Warp towel's hinges (bending="hinges", cloth.bending_yield_curvature_per_m):
+each check states what physics predicts, then measures it on the simulated towel (CPU)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("warp")
+
+from backends.warp_cloth.cantilever import CONTROL_DT, hang_flap  # noqa: E402
+from backends.warp_cloth.cloth import WarpCloth  # noqa: E402
+from backends.warp_cloth.crease import crease_recovery, plastic_set, pressed_fold  # noqa: E402
+from backends.warp_cloth.params import ClothParams  # noqa: E402
+from flatten.cloth import ClothSpec, peirce_bending_length  # noqa: E402
+
+# AATCC 66 / ISO 2313 on untreated woven cotton (the nearest measured class to a terry towel):
+# roughly 40-90 deg of recovery out of 180 (conf/cloth/towel.yaml)
+PUBLISHED_RECOVERY_DEG = (40.0, 90.0)
+
+
+def towel(spec: ClothSpec | None = None, **solver) -> WarpCloth:
+    cloth = WarpCloth(ClothParams.from_spec(spec or ClothSpec(), bending="hinges", **solver))
+    cloth.reset_flat()
+    return cloth
+
+
+def settle(cloth: WarpCloth, seconds: float) -> None:
+    for _ in range(round(seconds / CONTROL_DT)):
+        cloth.step(CONTROL_DT)
+
+
+def test_peirces_cantilever_bends_below_the_yield_and_reads_the_bending_length():
+    """Prediction: a horizontal cantilever of free length L carries at its root the moment of
+    its own weight, w L^2 / 2 at most, so its largest curvature is L^2 / (2 c^3) (2 / c at the
+    standard's L = 2c: 67 1/m for the towel's c = 3 cm), below the yield curvature: no hinge
+    sets, and the flap reads the towel's bending length within 10 %."""
+    spec = ClothSpec()
+    flap = 2 * spec.bending_length_m
+    largest = flap ** 2 / (2 * spec.bending_length_m ** 3)
+    cloth = towel(spec)
+    free, angle = hang_flap(cloth, flap)
+    c = peirce_bending_length(free, angle)
+    kept = plastic_set(cloth)
+    print(f"\ncantilever: largest curvature {largest:.0f} 1/m (yield {spec.bending_yield_curvature_per_m:.0f} 1/m); "
+          f"flap {free * 100:.2f} cm droops {angle:.1f} deg: c = {c * 100:.2f} cm "
+          f"(towel {spec.bending_length_m * 100:.1f}); "
+          f"largest plastic set {kept:.2f} 1/m")
+    assert largest < spec.bending_yield_curvature_per_m
+    assert kept < 1.0
+    assert c == pytest.approx(spec.bending_length_m, rel=0.10)
+
+
+def test_a_pressed_crease_recovers_to_the_published_angle():
+    """Prediction: a 10 cm strip of the towel folded flat and held (AATCC 66's load), then
+    released with one leg clamped and no moment of gravity on the crease (the instrument keeps
+    the free leg plumb), recovers to the angle crease-recovery tests give woven cotton, 40-90
+    deg out of 180, on a 10 mm grid (the towel's is 9 mm) and a 5 mm one alike. Perfect
+    plasticity springs each yielded hinge back by the yield curvature x its length, so the
+    recovery grows with the grid's spacing (the crease is narrower than a cell on both):
+    the published range is the tolerance, and the two grids within 30 deg of each other."""
+    spec = dataclasses.replace(ClothSpec(), size_m=0.1)
+    angles = {}
+    for res in (11, 21):
+        angles[res] = crease_recovery(towel(spec, resolution=res, gravity=0.0))
+    print(f"\ncrease recovery, yield {spec.bending_yield_curvature_per_m:.0f} 1/m: "
+          f"{angles[11]:.1f} deg at 10 mm, {angles[21]:.1f} deg at 5 mm (published {PUBLISHED_RECOVERY_DEG})")
+    lo, hi = PUBLISHED_RECOVERY_DEG
+    assert lo <= angles[11] <= hi and lo <= angles[21] <= hi
+    assert abs(angles[11] - angles[21]) <= 30.0
+
+
+def test_a_gentle_ruck_released_on_the_table_flattens():
+    """Prediction (Vella, Boudaoud, Adda-Bedia, PRL 103, 174301, 2009): an elastic ruck released
+    on a table flattens unless its compression exceeds a critical value; an 8 mm high, 10 cm
+    wide ruck across the towel bends at most 2 pi^2 A / lambda^2 = 16 1/m, far below the yield,
+    so it sets nothing and falls flat: within 3 s its crest is below 2 mm."""
+    cloth = towel()
+    x = cloth.positions()
+    a, lam = 0.008, 0.10
+    u = x[:, 0] - x[:, 0].mean()
+    # lay the ruck along its arc length: the cloth beyond it is drawn in by the extra length
+    grid = np.linspace(-lam / 2, lam / 2, 2001)
+    slope = -a * math.pi / lam * np.sin(2 * math.pi * grid / lam)
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(1.0, 0.5 * (slope[1:] + slope[:-1])) * np.diff(grid))])
+    arc -= arc[-1] / 2
+    excess = arc[-1] - lam / 2
+    inside = np.abs(u) < arc[-1]
+    x[:, 0] = x[:, 0].mean() + np.where(inside, np.interp(u, arc, grid), u - np.sign(u) * excess)
+    x[inside, 2] += a * np.cos(math.pi * np.interp(u[inside], arc, grid) / lam) ** 2
+    largest = 2 * math.pi ** 2 * a / lam ** 2
+    cloth.set_positions(x)
+    settle(cloth, 3.0)
+    crest = cloth.positions()[:, 2].max() - cloth.table_z
+    print(f"\nruck {a * 1000:.0f} mm x {lam * 100:.0f} cm, largest curvature {largest:.0f} 1/m "
+          f"(yield {ClothSpec().bending_yield_curvature_per_m:.0f}): crest {crest * 1000:.2f} mm 3 s after release, "
+          f"largest plastic set {plastic_set(cloth):.1f} 1/m")
+    assert largest < ClothSpec().bending_yield_curvature_per_m
+    assert crest < 0.002
+
+
+FLAP_M = 0.085
+
+
+def test_a_fold_pressed_by_a_palm_stays_folded():
+    """Prediction: the towel's last 8.5 cm folded back over it and pressed flat by a palm for 1 s
+    (the palm: the layer held where it lies) keeps its crease once the palm lifts. A crease that
+    has set springs back with at most the yield's moment, B k_y = 0.0090 N m/m at 85 1/m, less
+    than the moment of the flap's weight about it, w L^2 / 2 = 0.0142 N m/m: the flap stays down.
+    An elastic crease pressed flat pushes with ~B (pi / 2) / h = 0.0185 N m/m (the fold's half
+    turn on each of its two hinges), more than the weight: it would lift the flap. Measured 3 s
+    after the palm lifts: the flap's tip within 5 mm of where the palm left it."""
+    cloth = towel()
+    moved = pressed_fold(cloth, FLAP_M)
+    print(f"\nfold {FLAP_M * 100:.1f} cm pressed 1 s: the flap's tip moved {moved * 1000:.1f} mm 3 s after "
+          "the palm lifted; "
+          f"largest plastic set {plastic_set(cloth):.0f} 1/m")
+    assert moved < 0.005
+    assert cloth.health() is None
