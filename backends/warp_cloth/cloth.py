@@ -14,7 +14,7 @@ from flatten.timing import CLOTH_STEPS, NoTimer, StageTimer
 
 from . import constraints as constraints_module
 from . import kernels as kernels_module
-from .constraints import bend_plastic, hinge_axes, hold_hinge, slide_anchor, solve_distance, solve_hinge, yield_hinge
+from .constraints import bend_plastic, hinge_axes, hold_hinge, slide_anchor, solve_distance, solve_hinge
 from .device import resolve_device
 from .grid import grid_constraints, grid_edges, grid_faces, lumped_masses, rest_grid
 from .kernels import (
@@ -454,7 +454,7 @@ class WarpCloth:
             if self._hinges and (p.bend_friction_n > 0 or plastic):
                 wp.launch(hinge_axes, n, inputs=[self._x, self._axis, p.resolution])
             if plastic:
-                wp.launch(yield_hinge, self._bend_count, inputs=[
+                wp.launch(slide_anchor, self._bend_count, inputs=[  # (the rest bends as the anchors)
                     self._x, self._axis, self._ci, self._cj, self._cm, self._crest, p.bend_yield_m, p.spacing,
                     self._bend_offset])
             if self._hinges and p.bend_friction_n > 0:  # Dahl's anchors follow the bends pulled past them

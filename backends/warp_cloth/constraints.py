@@ -179,9 +179,12 @@ def hold_hinge(x: wp.array(dtype=wp.vec3), w: wp.array(dtype=float), axis: wp.ar
 def slide_anchor(x: wp.array(dtype=wp.vec3), axis: wp.array(dtype=wp.vec3), ci: wp.array(dtype=int),
                  cj: wp.array(dtype=int), cm: wp.array(dtype=int), anchor: wp.array(dtype=float), give: float,
                  h: float, offset: int):
-    # Dahl's slider: the anchor stays while the bend is within `give` of it (the friction's
-    # spring holds it), and is dragged along at that distance beyond; give 0: the bend itself
-    # (also how each hinge's rest bend is set on the flat cloth's relief)
+    # the anchor stays while the bend is within `give` of it, and is dragged along at that
+    # distance beyond. Dahl's slider (the friction's spring holds the anchor); the perfect
+    # plasticity of the bending rest state (ARCSim's yield_curv, MuJoCo's flex `yield`: the rest
+    # bend is the anchor, `give` the yield bend, so a crease pressed past the yield keeps all but
+    # that of its bend when released); give 0: the bend itself (each hinge's rest bend on the flat
+    # cloth's relief)
     t = wp.tid() + offset
     bend = _bend(x, axis, ci[t], cm[t], cj[t], h)
     if bend > anchor[t] + give:
@@ -189,17 +192,3 @@ def slide_anchor(x: wp.array(dtype=wp.vec3), axis: wp.array(dtype=wp.vec3), ci: 
     elif bend < anchor[t] - give:
         anchor[t] = bend + give
 
-
-@wp.kernel
-def yield_hinge(x: wp.array(dtype=wp.vec3), axis: wp.array(dtype=wp.vec3), ci: wp.array(dtype=int),
-                cj: wp.array(dtype=int), cm: wp.array(dtype=int), rest: wp.array(dtype=float), yield_bend: float,
-                h: float, offset: int):
-    # perfect plasticity of the bending rest state (ARCSim's yield_curv, MuJoCo's flex `yield`):
-    # a bend more than yield_bend from its rest bend drags the rest bend along at that distance,
-    # so a crease pressed past the yield keeps all but yield_bend of its bend when released
-    t = wp.tid() + offset
-    bend = _bend(x, axis, ci[t], cm[t], cj[t], h)
-    if bend > rest[t] + yield_bend:
-        rest[t] = bend - yield_bend
-    elif bend < rest[t] - yield_bend:
-        rest[t] = bend + yield_bend
