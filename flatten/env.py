@@ -53,6 +53,7 @@ from flatten.operators import CrumpleStyle
 from flatten.perception import NoClothError
 from flatten.perception.segmentation import ClothColour, SegmentParams, fit_cloth_colour, segment_cloth
 from flatten.policies.base import Action, Observation, Privileged
+from flatten.stop_signals import uninterrupted
 from flatten.timing import RECORDING, SEGMENTATION_AND_POLICY, NoTimer, StageTimer
 from flatten.trial import NoObserver, ProtocolParams, StepRecord, TrialObserver, TrialResult, trial_seed, trial_streams
 
@@ -103,7 +104,8 @@ class FlattenEnv(gymnasium.Env):
         self.refused: list[tuple[float, float]] = []  # this step's refused operation points
 
     # --- the protocol's steps -----------------------------------------------------------
-    def _look(self, step: int, stage: str) -> float:
+    def _look(self) -> tuple[Frame, np.ndarray]:
+        """A capture and its mask, from a view moved over the cloth when protocol.view is follow."""
         frame, mask = self._capture()
         if self.protocol.view == "follow":
             for _ in range(FOLLOW_MOVES):  # one move keeps up with a drag; a second settles a far slide
@@ -111,6 +113,12 @@ class FlattenEnv(gymnasium.Env):
                 if centre is None or self.workcell.arm.observe_over(centre) is not None:
                     break
                 frame, mask = self._capture()
+        return frame, mask
+
+    def _take(self, step: int, stage: str, frame: Frame, mask: np.ndarray) -> float:
+        """The capture becomes the trial's current one: the observers see it, the record keeps
+        its view; its coverage. Called inside `uninterrupted` with the record's own entry, so
+        that a stop leaves the video, the recordings and results.json with the same captures."""
         with self.timer.stage(RECORDING):
             self.observer.on_frame(step, stage, frame, mask)
         self._frame, self._mask = frame, mask
@@ -148,15 +156,19 @@ class FlattenEnv(gymnasium.Env):
         self._cloth_colour = None
         steps = self.workcell.operator_steps
         steps.make_flat()  # 1
-        self.record.full_coverage = self._look(0, "flat")  # 2
+        flat = self._look()  # 2
+        with uninterrupted():
+            self.record.full_coverage = self._take(0, "flat", *flat)
         if self.record.full_coverage <= 0:
             raise NoClothError("the flat cloth is not in view (coverage 0); check the camera and segmentation")
         # the cloth alone on the table: its colour tells it from whatever else comes into view
         if self._frame is not None and self._mask is not None:
             self._cloth_colour = fit_cloth_colour(self._frame.rgb, self._mask, self.segment)
         steps.make_wrinkles(rng)  # 3
-        self._record_coverage(self._look(0, "wrinkled"))
-        self.record.initial_coverage = self.record.coverage[0]
+        wrinkled = self._look()
+        with uninterrupted():
+            self._record_coverage(self._take(0, "wrinkled", *wrinkled))
+            self.record.initial_coverage = self.record.coverage[0]
         self._judge(self.workcell.health())
         return self._observation(), self._info()
 
@@ -211,19 +223,21 @@ class FlattenEnv(gymnasium.Env):
         if trouble:  # the drag broke the simulation: no capture of what is left
             self._judge(trouble)
             return self._observation(), 0.0, *self._ended(), self._info()
-        self._record_coverage(self._look(self.record.steps + 1, "after_drag"))  # 6
-        self.record.steps += 1
-        record = StepRecord(
-            step=self.record.steps, pixel=list(action.pixel), direction_px=list(action.direction),
-            start_base=[float(x) for x in start], direction_base=[float(x) for x in direction],
-            coverage=self.record.coverage[-1], relative_coverage=self.record.relative_coverage[-1],
-            max_normal_force=float(drag.max_normal_force), drag_completed=bool(drag.completed),
-            fallback=action.info.get("fallback"), refused=len(self.refused),
-        )
-        self.refused = []
-        self.record.actions.append(record)
-        with self.timer.stage(RECORDING):
-            self.observer.on_action(self.record.steps, frame, action, record)
+        after = self._look()  # 6
+        with uninterrupted():  # (the capture, the step's record and the observers' step: all or none)
+            self._record_coverage(self._take(self.record.steps + 1, "after_drag", *after))
+            self.record.steps += 1
+            record = StepRecord(
+                step=self.record.steps, pixel=list(action.pixel), direction_px=list(action.direction),
+                start_base=[float(x) for x in start], direction_base=[float(x) for x in direction],
+                coverage=self.record.coverage[-1], relative_coverage=self.record.relative_coverage[-1],
+                max_normal_force=float(drag.max_normal_force), drag_completed=bool(drag.completed),
+                fallback=action.info.get("fallback"), refused=len(self.refused),
+            )
+            self.refused = []
+            self.record.actions.append(record)
+            with self.timer.stage(RECORDING):
+                self.observer.on_action(self.record.steps, frame, action, record)
         self._judge(self.workcell.health())  # 7
         return (self._observation(), self.record.relative_coverage[-1] - before, *self._ended(),
                 self._info() | {"record": record})

@@ -3,7 +3,8 @@
 Both raise `Stopped`, a KeyboardInterrupt, so that the procedure's own stop takes them: it ends
 the trial where it is (stop_reason "interrupted: ..."), and the entry point still writes
 results.json (complete: false: a resumed sweep runs the trial again) and finishes the
-recordings (flatten/record: `uninterrupted` holds a signal until a file's write is done).
+recordings (`uninterrupted` holds a signal until a file's write, or a capture's entry in the
+record, is done).
 Only the first signal raises; those after it, and any once the trial's outputs are being
 written, are remembered, not raised, so that the writing finishes. The process then exits
 128 + the signal's number (130 for SIGINT, 143 for SIGTERM).
@@ -13,6 +14,8 @@ from __future__ import annotations
 
 import signal
 import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from types import FrameType, TracebackType
 from typing import Any
 
@@ -70,3 +73,41 @@ class StopSignals:
     @property
     def exit_code(self) -> int:
         return 128 + (self.received or 0)
+
+
+class _Holding:
+    """The handler `uninterrupted` puts in place: it keeps the signals that come, in order."""
+
+    def __init__(self) -> None:
+        self.came: list[int] = []
+
+    def __call__(self, signum: int, frame: FrameType | None) -> None:
+        self.came.append(signum)
+
+
+@contextmanager
+def uninterrupted() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM (where Python handles them: Ctrl-C's KeyboardInterrupt, the
+    entry point's `StopSignals`) until the block ends, then hand the first to its handler.
+    A KeyboardInterrupt raised half-way through a file's write (an MCAP chunk, a video packet),
+    or between a capture and its place in the trial's record, would leave a file its reader
+    refuses or a video with a frame the record lacks; raised after it, the procedure's stop
+    finds everything whole. Inside another such block (its holder is the handler) it leaves
+    the holding to that one; off the main thread (where Python runs no handler) it does nothing."""
+    if threading.current_thread() is not threading.main_thread() or isinstance(signal.getsignal(signal.SIGINT), _Holding):
+        yield
+        return
+    handlers: dict[int, Any] = {int(s): signal.getsignal(s) for s in STOP_SIGNALS}
+    holding = _Holding()
+    held = [s for s, h in handlers.items() if callable(h)]
+    for s in held:
+        signal.signal(s, holding)
+    try:
+        yield
+    finally:
+        for s in held:
+            signal.signal(s, handlers[s])
+        for signum in holding.came[:1]:  # (the first: its handler ends the block's caller)
+            handler = handlers[signum]
+            if callable(handler):
+                handler(signum, None)

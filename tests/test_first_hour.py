@@ -271,7 +271,7 @@ def test_a_sweep_ends_with_its_table_and_the_report_prints_the_papers(tmp_path):
 # --- 4. nothing lost on a stop ----------------------------------------------------------------
 @pytest.mark.parametrize("signum, code, reason", [(signal.SIGTERM, 143, "interrupted: SIGTERM"),
                                                    (signal.SIGINT, 130, "interrupted: Ctrl-C")])
-@pytest.mark.parametrize("delay", [0.0, 0.03])
+@pytest.mark.parametrize("delay", [0.0, 0.03, 0.06, 0.09, 0.12])  # (spread over a step: a capture and its record)
 def test_a_stopped_trial_writes_whole_files_that_say_it_is_not_complete(tmp_path, signum, code, reason, delay):
     from rerun.chunk import RrdReader
 
@@ -297,6 +297,7 @@ def test_a_stopped_trial_writes_whole_files_that_say_it_is_not_complete(tmp_path
     assert stderr.strip().splitlines()[-1].startswith(f"interrupted ({reason.split(': ')[1]}) after ")
     record = json.loads((out / "results.json").read_text())
     assert (record["stop_reason"], record["complete"]) == (reason, False) and 4 <= record["steps"] < 200
+    assert record["steps"] == len(record["actions"]) == len(record["relative_coverage"]) - 1  # no capture half-kept
     assert json.loads(stdout)["stop_reason"] == reason
     assert finished_record(out, compose_config(overrides)) is None  # the same command runs it again
     log = read_mcap(out / "trial.mcap")
@@ -315,7 +316,7 @@ def test_a_stopped_trial_writes_whole_files_that_say_it_is_not_complete(tmp_path
 def test_a_stop_signal_waits_until_a_recordings_write_is_done():
     """The recorder's writes hold SIGINT and SIGTERM (`uninterrupted`): the handler's
     KeyboardInterrupt comes after the write, never inside it (a half-written MCAP chunk)."""
-    from flatten.record.recorder import uninterrupted
+    from flatten.stop_signals import uninterrupted
 
     def handler(signum, frame):
         raise KeyboardInterrupt

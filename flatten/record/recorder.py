@@ -14,11 +14,7 @@ and flushes it), so a killed process loses at most the step in flight.
 
 from __future__ import annotations
 
-import signal
-import threading
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +27,7 @@ from flatten.overlay import draw_overlay
 from flatten.policies.base import Action
 from flatten.record.config import RecordConfig
 from flatten.record.events import Capture, Decision, Sink
+from flatten.stop_signals import uninterrupted
 from flatten.trial import StepRecord
 
 
@@ -197,47 +194,6 @@ class Observers:
         with uninterrupted():
             for o in self.observers:
                 o.on_action(step, decided_on, action, record)
-
-
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-_held: list[int] = []  # the signals that came during the outermost `uninterrupted`, in order
-_depth = 0
-
-
-@contextmanager
-def uninterrupted() -> Iterator[None]:
-    """Hold SIGINT and SIGTERM (where Python handles them: Ctrl-C's KeyboardInterrupt, a handler
-    of the entry point's) until the block ends, then hand them to their handlers. A signal's
-    KeyboardInterrupt raised half-way through a file's write (an MCAP chunk, a video packet)
-    would leave a file its reader refuses; raised after it, the procedure's stop finds every
-    file whole. Off the main thread (where Python runs no handler) it does nothing."""
-    global _depth
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    if _depth:  # inside another: that one hands them on
-        _depth += 1
-        try:
-            yield
-        finally:
-            _depth -= 1
-        return
-    handlers: dict[int, Any] = {int(s): signal.getsignal(s) for s in STOP_SIGNALS}
-    held = [s for s, h in handlers.items() if callable(h)]
-    for s in held:
-        signal.signal(s, lambda signum, frame: _held.append(signum))
-    _depth = 1
-    try:
-        yield
-    finally:
-        _depth = 0
-        for s in held:
-            signal.signal(s, handlers[s])
-        came, _held[:] = list(_held), []
-        for signum in came[:1]:  # (the first: its handler ends the block's caller)
-            handler = handlers[signum]
-            if callable(handler):
-                handler(signum, None)
 
 
 # --- helpers ------------------------------------------------------------------------------
