@@ -419,6 +419,14 @@ class WarpCloth:
                 p.pinch_release_factor, gap, stack_moves])
             if self._hinges:  # the axes the hinges turn about, held for the substep
                 wp.launch(hinge_axes, n, inputs=[self._x, self._axis, p.resolution])
+            if self._hinges and p.bend_yield_m > 0:
+                # the rest bends follow bends moved past the yield, every substep: an elastic
+                # moment held above the yield's for a whole control step lifted the cloth around a
+                # crease pressed flat by more as the substeps got finer (a pressed fold sprang open
+                # at 1/4800 s and stayed at 1/1200 s)
+                wp.launch(slide_anchor, self._bend_count, inputs=[  # (the rest bends as the anchors)
+                    self._x, self._axis, self._ci, self._cj, self._cm, self._crest, p.bend_yield_m, p.spacing,
+                    self._bend_offset])
             for it in range(p.iterations):
                 for off, cnt in self._sweeps:
                     wp.launch(solve_distance, cnt, inputs=[
@@ -448,16 +456,8 @@ class WarpCloth:
                                                  self._pin_tether_len, n, TETHER_SLACK])
             wp.launch(roll_pinch_count, 1, inputs=[self._pin_count, self._cand_top, self._resist])
             wp.launch(taut_edges, n, inputs=[self._x, self._taut, p.resolution, ANCHOR_TAUT * p.spacing])
-            # the rest bends follow bends pulled past the yield, once a step: a crease sets under a
-            # load held for many steps, and each substep's return mapping cost half the cloth's time
-            plastic = self._hinges and p.bend_yield_m > 0 and k == n_sub - 1
-            if self._hinges and (p.bend_friction_n > 0 or plastic):
-                wp.launch(hinge_axes, n, inputs=[self._x, self._axis, p.resolution])
-            if plastic:
-                wp.launch(slide_anchor, self._bend_count, inputs=[  # (the rest bends as the anchors)
-                    self._x, self._axis, self._ci, self._cj, self._cm, self._crest, p.bend_yield_m, p.spacing,
-                    self._bend_offset])
             if self._hinges and p.bend_friction_n > 0:  # Dahl's anchors follow the bends pulled past them
+                wp.launch(hinge_axes, n, inputs=[self._x, self._axis, p.resolution])
                 wp.launch(slide_anchor, self._bend_count, inputs=[
                     self._x, self._axis, self._ci, self._cj, self._cm, self._bend_anchor,
                     p.bend_friction_n * p.bend_friction_compliance, p.spacing, self._bend_offset])

@@ -14,20 +14,23 @@ from .cantilever import CONTROL_DT
 from .cloth import WarpCloth
 
 
-def folded_in_half(flat: np.ndarray, gap: float, line_x: float | None = None) -> np.ndarray:
-    """The flat cloth folded along x = line_x (its middle where None): the cloth beyond laid
-    back over the rest, `gap` above it, round a crease of radius gap / 2 (the layers' gap)."""
+def folded_in_half(flat: np.ndarray, gap: float, line_x: float | None = None) -> tuple[np.ndarray, float]:
+    """The flat cloth folded along its grid line nearest x = line_x (its middle where None): the
+    cloth beyond laid back over the rest, `gap` above it, the fold line's own vertices half-way
+    up (the crease: sharper than the grid can resolve). Returns the folded positions and the
+    fold line's x. A round crease of the layers' gap between two vertices a grid cell apart
+    would squeeze the edge across it by a third, and that strut lifted the layer under it."""
     x = flat.copy()
-    mid = 0.5 * (flat[:, 0].min() + flat[:, 0].max()) if line_x is None else line_x
-    s = flat[:, 0] - mid  # arc length from the fold line
-    r = 0.5 * gap
-    bend = (s > 0) & (s <= math.pi * r)
-    top = s > math.pi * r
-    x[bend, 0] = mid + r * np.sin(s[bend] / r)
-    x[bend, 2] += r * (1.0 - np.cos(s[bend] / r))
-    x[top, 0] = mid - (s[top] - math.pi * r)
+    columns = np.unique(flat[:, 0].round(6))  # (a micron: the columns of a float32 grid)
+    wanted = 0.5 * (columns[0] + columns[-1]) if line_x is None else line_x
+    line = float(columns[np.argmin(np.abs(columns - wanted))])
+    s = flat[:, 0] - line  # along the cloth from the fold line
+    on_line = np.abs(s) < 0.25 * float(np.min(np.diff(columns)))
+    top = (s > 0) & ~on_line
+    x[top, 0] = line - s[top]
     x[top, 2] += gap
-    return x
+    x[on_line, 2] += 0.5 * gap
+    return x, line
 
 
 def crease_recovery(cloth: WarpCloth, hold_s: float = 2.0, recover_s: float = 3.0) -> float:
@@ -37,8 +40,8 @@ def crease_recovery(cloth: WarpCloth, hold_s: float = 2.0, recover_s: float = 3.
     the free leg's tip."""
     flat = cloth.rest_positions() + [0.0, 0.0, 0.3]
     h = cloth.params.spacing
-    s = flat[:, 0] - 0.5 * (flat[:, 0].min() + flat[:, 0].max())
-    x = folded_in_half(flat, cloth.params.self_collision_distance)
+    x, line = folded_in_half(flat, cloth.params.self_collision_distance)
+    s = flat[:, 0] - line
     cloth.set_positions(x)
     legs = np.nonzero(np.abs(s) > 1.5 * h)[0]  # all but the crease's own hinges: the press
     lower = np.nonzero(s < -1.5 * h)[0]
@@ -51,7 +54,7 @@ def crease_recovery(cloth: WarpCloth, hold_s: float = 2.0, recover_s: float = 3.
     y = cloth.positions()
     middle = np.abs(flat[:, 1] - flat[:, 1].mean()) < 0.25 * (flat[:, 1].max() - flat[:, 1].min())
     tip = middle & (s > s.max() - 1e-6)
-    crease = middle & (np.abs(s) < 0.5 * h + 1e-6)  # odd resolutions: the fold line is a grid line
+    crease = middle & (np.abs(s) < 0.25 * h)  # the fold line's vertices
     chord = y[tip].mean(axis=0) - y[crease].mean(axis=0)
     along = np.array([-1.0, 0.0, 0.0])  # the lower leg runs from the crease towards -x
     cos = float(np.dot(chord, along) / np.linalg.norm(chord))
@@ -72,8 +75,7 @@ def pressed_fold(cloth: WarpCloth, flap_m: float, press_s: float = 1.0, settle_s
     flap held where it lies: a palm) for `press_s`, then left `settle_s`; returns how far (m)
     the flap's tip moved from where the palm left it."""
     flat = cloth.positions()
-    line = flat[:, 0].max() - flap_m
-    x = folded_in_half(flat, cloth.params.self_collision_distance, line_x=line)
+    x, line = folded_in_half(flat, cloth.params.self_collision_distance, line_x=flat[:, 0].max() - flap_m)
     cloth.set_positions(x)
     flap = np.nonzero(flat[:, 0] > line + 1.5 * cloth.params.spacing)[0]
     for _ in range(round(press_s / CONTROL_DT)):

@@ -110,13 +110,18 @@ def test_a_fold_pressed_by_a_palm_stays_folded():
     (the palm: the layer held where it lies) keeps its crease once the palm lifts. A crease that
     has set springs back with at most the yield's moment, B k_y = 0.0090 N m/m at 85 1/m, less
     than the moment of the flap's weight about it, w L^2 / 2 = 0.0142 N m/m: the flap stays down.
-    An elastic crease pressed flat pushes with ~B (pi / 2) / h = 0.0185 N m/m (the fold's half
-    turn on each of its two hinges), more than the weight: it would lift the flap. Measured 3 s
-    after the palm lifts: the flap's tip within 5 mm of where the palm left it."""
+    An elastic crease pressed flat pushes with ~B pi / h = 0.037 N m/m (the fold line's hinge
+    turned half a turn), more than the weight: it lifts the flap until its moment falls to the
+    weight's. Measured 3 s
+    after the palm lifts: the flap's tip within 5 mm of where the palm left it; on elastic hinges
+    (no yield) the same fold lifts it farther than that."""
     cloth = towel()
     moved = pressed_fold(cloth, FLAP_M)
+    elastic = WarpCloth(dataclasses.replace(cloth.params, bend_yield_m=0.0))
+    elastic.reset_flat()
+    sprung = pressed_fold(elastic, FLAP_M)
     print(f"\nfold {FLAP_M * 100:.1f} cm pressed 1 s: the flap's tip moved {moved * 1000:.1f} mm 3 s after "
-          "the palm lifted; "
-          f"largest plastic set {plastic_set(cloth):.0f} 1/m")
-    assert moved < 0.005
+          f"the palm lifted (largest plastic set {plastic_set(cloth):.0f} 1/m); "
+          f"{sprung * 1000:.1f} mm on elastic hinges")
+    assert moved < 0.005 < sprung
     assert cloth.health() is None
