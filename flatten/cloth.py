@@ -167,7 +167,13 @@ def cantilever_chord_angle(length_m: float, bending_length_m: float) -> float:
 
 def peirce_bending_length(length_m: float, chord_angle_deg: float) -> float:
     """The bending length (m) Peirce's formula reads off a cantilever of `length_m` whose
-    chord drooped `chord_angle_deg`: c = L (cos(theta / 2) / (8 tan(theta)))^(1/3)."""
+    chord drooped `chord_angle_deg`: c = L (cos(theta / 2) / (8 tan(theta)))^(1/3). A chord at
+    90 deg or beyond (a flap that hangs) reads the formula's limit there, 0; one that never
+    drooped, infinity."""
+    if chord_angle_deg >= 90.0:
+        return 0.0
+    if chord_angle_deg <= 0.0:
+        return math.inf
     t = math.radians(chord_angle_deg)
     return length_m * (math.cos(t / 2) / (8 * math.tan(t))) ** (1 / 3)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import time
 from pathlib import Path
@@ -194,6 +195,8 @@ def test_the_elastica_reads_back_peirces_bending_length():
     assert cantilever_chord_angle(0.06, 0.03) == pytest.approx(41.5, abs=0.2)
     for length in (0.03, 0.045, 0.06):
         assert peirce_bending_length(length, cantilever_chord_angle(length, 0.03)) == pytest.approx(0.03, rel=0.02)
+    # beyond the formula's range (0, 90) deg: its limits, real numbers (a flap hanging past plumb)
+    assert peirce_bending_length(0.06, 95.0) == 0.0 and peirce_bending_length(0.06, 0.0) == math.inf
 
 
 SPRINGS_TOO_SOFT = pytest.mark.xfail(
