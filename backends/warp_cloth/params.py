@@ -47,11 +47,9 @@ BENDING_MODELS = ("springs", "hinges")
 # its friction never let a folded towel come to rest.
 DAHL_STIFFNESS_RATIO = 4.0
 # bending="hinges" steps the cloth at this substep unless backend.solver.substep_dt says
-# otherwise. On the turn-angle hinges (constraints.py _bend) the push, flip, cantilever and
-# crease checks give the same outcomes at 1/1200 s, 1/2400 s and four sweeps at 1/1200 s; at
-# 1/4800 s and finer the 8.5 cm pressed fold springs open (18 and 50 mm) and the crease recovers
-# less (66, 60 deg against 74): the plastic set is not converged in the substep there
-# (experiments/paper-study/towel/plastic/convergence.md).
+# otherwise. Halving it from here changes no check's outcome (the push, the flips, the crease,
+# the pressed fold) and the cantilever by 4 %; from 1/1200 s the pushed ruck's height changes by
+# 10 % (experiments/paper-study/towel/plastic/convergence.md). Twice the springs' cost.
 HINGE_SUBSTEP_DT = 1.0 / 2400.0
 MIN_CONTACT_THICKNESS = 0.001  # m: vertex contact on a ~9 mm grid needs this margin at least
 

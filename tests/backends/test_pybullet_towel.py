@@ -9,6 +9,7 @@ cloth on cloth 0.8, on the fingertip 1.1; the finger presses with 4 N.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import zlib
 
@@ -20,10 +21,21 @@ from conftest import REPO
 pytest.importorskip("pybullet")
 
 from backends.pybullet.cloth import BulletCloth  # noqa: E402
-from backends.pybullet.cloth_params import BULLET_SINK_LIMIT, STATIC_GAIN_BY_DENSITY, BulletClothParams  # noqa: E402
+from backends.pybullet.cloth_params import (  # noqa: E402
+    BULLET_SINK_LIMIT,
+    FOLD_BENDING_SCALE,
+    STATIC_GAIN_BY_DENSITY,
+    BulletClothParams,
+)
 from backends.pybullet.workcell import BulletOperatorSteps  # noqa: E402
 from backends.sim.cloth_health import HealthLimits, cloth_fault, sink_limit  # noqa: E402
-from flatten.cloth import GRAVITY, ClothSpec, pressed_stack_motion  # noqa: E402
+from flatten.cloth import (  # noqa: E402
+    GRAVITY,
+    ClothSpec,
+    cantilever_chord_angle,
+    peirce_bending_length,
+    pressed_stack_motion,
+)
 from flatten.operators import (  # noqa: E402
     CrumpleMotion,
     CrumpleStyle,
@@ -413,3 +425,78 @@ def test_a_towel_laid_over_the_table_edge_hangs_down_and_stays_healthy():
     assert past.sum() >= 25 and drop > 0.02  # it hangs (deeper than Bullet's sink limit, BULLET_SINK_LIMIT)
     assert slid < 0.01
     cloth.close()
+
+
+def hang_bullet_flap(params: BulletClothParams, flap_m: float, max_s: float = 10.0) -> tuple[float, float, float]:
+    """Peirce's cantilever as backends/warp_cloth/cantilever.py hang_flap runs it on the Warp
+    cloth: the cloth lifted 0.3 m clear of the table (Bullet's cloth blows up where it hangs
+    over the table's edge), all of it but the last `flap_m` along x (to the nearest node column)
+    held still by anchors to the operator's hand, which is put back every step; the flap hangs
+    until at rest (no node moved 1 mm/s over the last 0.1 s), `max_s` at most. Returns (free
+    length from the clamp, chord angle in degrees, settling time), read off the middle third
+    of the flap's tip (not the free corners)."""
+    cloth = BulletCloth(params, center_xy=CENTRE)
+    try:
+        x = cloth.positions() + [0.0, 0.0, 0.3]
+        cloth.set_positions(x)
+        h = params.spacing
+        tip_x = x[:, 0].max()
+        held = np.flatnonzero(x[:, 0] < tip_x - round(flap_m / h) * h - 1e-6)
+        hand = x[held].mean(axis=0)
+        tip = (np.abs(x[:, 0] - tip_x) < 1e-6) & (np.abs(x[:, 1] - x[:, 1].mean()) < params.size_m / 6)
+        window = round(0.1 / params.dt)
+        before, steps, settled = cloth.positions(), 0, None
+        while steps * params.dt < max_s:
+            cloth.grab(held, hand)
+            cloth.step(force=True)
+            steps += 1
+            if steps % window == 0:
+                y = cloth.positions()
+                if np.abs(y - before).max() < 0.001 * window * params.dt:
+                    settled = steps * params.dt
+                    break
+                before = y
+        if cloth.health() is not None:
+            pytest.fail(f"the hanging flap broke Bullet's cloth: {cloth.health()}")
+        if settled is None:
+            pytest.fail(f"the flap did not come to rest within {max_s} s")
+        y = cloth.positions()
+        clamp = y[held][np.abs(x[held, 0] - x[held, 0].max()) < 1e-6]  # the held column next to the flap
+        free = tip_x - x[held, 0].max()
+        drop = clamp[:, 2].mean() - y[tip, 2].mean()
+        return free, math.degrees(math.atan2(drop, y[tip, 0].mean() - clamp[:, 0].mean())), settled
+    finally:
+        cloth.close()
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="Bullet's limit: its bending springs are distance springs between nodes two apart (no "
+                   "stiffness at small angles), at FOLD_BENDING_SCALE 1/64 of the towel's: a 5.8 cm flap droops "
+                   "70.7 deg, measured c = 1.92 cm at FOLD_BENDING_SCALE 1/64 (64.0 deg, 2.17 cm at full bending: the "
+                   "springs hold little at a flap's small angles at any scale) "
+                   "against the towel's 3 cm (heavy elastica: 39.4 deg)")
+def test_peirces_cantilever_reads_the_towels_bending_length_on_bullets_towel():
+    """Peirce's cantilever (ASTM D1388), the measurement the towel's bending length comes from:
+    by the heavy elastica a 6 cm flap of the towel (c = 3 cm) clamped horizontally droops its
+    chord 41.5 deg (cantilever_chord_angle); on Bullet's grid (the towel's 1.46 cm node spacing)
+    the flap is 4 cells, 5.8 cm, which droops 39.4 deg. Peirce's formula
+    (peirce_bending_length) reads c back off the free length and the chord angle: within 10 %
+    of 3 cm. Run on half the towel (13 x 13 nodes, the towel's spacing, areal density and
+    springs, from_spec) clamped in the air over 8 node columns (hang_bullet_flap); also, for
+    the figures only, at the towel's full bending (FOLD_BENDING_SCALE = 1), to show what the
+    scale costs."""
+    patch = BulletClothParams.from_spec(dataclasses.replace(SPEC, size_m=SPEC.size_m / 2), resolution=13)
+    assert patch.spacing == pytest.approx(BulletClothParams.from_spec(SPEC).spacing)
+    assert patch.spring_bending_stiffness == pytest.approx(BulletClothParams.from_spec(SPEC).spring_bending_stiffness)
+    full = dataclasses.replace(patch, spring_bending_stiffness=patch.spring_bending_stiffness / FOLD_BENDING_SCALE)
+    flap = 0.06
+    print(f"\nPeirce's cantilever, a {flap * 100:.0f} cm flap of the towel (c {SPEC.bending_length_m * 100:.0f} cm): "
+          f"the heavy elastica droops {cantilever_chord_angle(flap, SPEC.bending_length_m):.1f} deg")
+    read = {}
+    for name, params in (("full bending", full), (f"FOLD_BENDING_SCALE 1/{1 / FOLD_BENDING_SCALE:.0f}", patch)):
+        free, angle, settled = hang_bullet_flap(params, flap)
+        read[name] = c = peirce_bending_length(free, angle)
+        print(f"  {name}: bending springs {params.spring_bending_stiffness:.4f} N/m; free length {free * 100:.2f} cm "
+              f"droops {angle:.1f} deg (elastica {cantilever_chord_angle(free, SPEC.bending_length_m):.1f} deg), at rest "
+              f"after {settled:.1f} s: c = {c * 100:.2f} cm")
+    assert read[f"FOLD_BENDING_SCALE 1/{1 / FOLD_BENDING_SCALE:.0f}"] == pytest.approx(SPEC.bending_length_m, rel=0.1)
