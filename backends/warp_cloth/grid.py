@@ -54,6 +54,10 @@ def grid_edges(n: int) -> tuple[np.ndarray, np.ndarray]:
         np.concatenate([idx[:, 1:].ravel(), idx[1:, :].ravel()])
 
 
+# m/N: a diagonal pushed shorter on the hinges' grid carries next to no force (see grid_constraints)
+SHEAR_COMPRESSION_COMPLIANCE = 1.0e6
+
+
 def grid_constraints(n: int, h: float, p: ClothParams):
     """Distance constraints of an n x n grid, then the bending ones (p.bending: skip-one
     distance springs, or hinges on every three consecutive vertices of a row or a column,
@@ -78,8 +82,15 @@ def grid_constraints(n: int, h: float, p: ClothParams):
         compliance_c=p.compression_compliance)
     add(idx[:-1, :], idx[1:, :], none[:-1, :], h, p.stretch_compliance, rr[:-1, :] % 2,
         compliance_c=p.compression_compliance)
-    add(idx[:-1, :-1], idx[1:, 1:], none[:-1, :-1], s2, p.shear_compliance, rr[:-1, :-1] % 2)
-    add(idx[:-1, 1:], idx[1:, :-1], none[:-1, 1:], s2, p.shear_compliance, rr[:-1, 1:] % 2)
+    # In-plane shear lengthens one diagonal of a cell and shortens the other; a fold along a
+    # grid line shortens both (to a third across a crease). On the hinges, which carry the
+    # bending, the diagonals pull in tension only, each twice as stiff (the same shear modulus):
+    # pushing in compression, they were struts that sprang folds open. The springs keep both ways.
+    shear, shear_c = p.shear_compliance, None
+    if p.bending == "hinges":
+        shear, shear_c = p.shear_compliance / 2.0, SHEAR_COMPRESSION_COMPLIANCE
+    add(idx[:-1, :-1], idx[1:, 1:], none[:-1, :-1], s2, shear, rr[:-1, :-1] % 2, compliance_c=shear_c)
+    add(idx[:-1, 1:], idx[1:, :-1], none[:-1, 1:], s2, shear, rr[:-1, 1:] % 2, compliance_c=shear_c)
     if n >= 3 and p.bending == "hinges":  # hinges three apart share no vertex
         add(idx[:, :-2], idx[:, 2:], idx[:, 1:-1], 0.0, p.bend_compliance, cc[:, :-2] % 3, colours=3)
         add(idx[:-2, :], idx[2:, :], idx[1:-1, :], 0.0, p.bend_compliance, rr[:-2, :] % 3, colours=3)
