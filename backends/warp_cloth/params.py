@@ -48,8 +48,8 @@ BENDING_MODELS = ("springs", "hinges")
 DAHL_STIFFNESS_RATIO = 4.0
 # bending="hinges" steps the cloth at this substep unless backend.solver.substep_dt says
 # otherwise. Halving it from here changes no check's outcome (the push, the flips, the crease,
-# the pressed fold) and the cantilever by 4 %; from 1/1200 s the pushed ruck's height changes by
-# 10 % (experiments/paper-study/towel/plastic/convergence.md). Twice the springs' cost.
+# the pressed fold) and the cantilever and the pushed ruck's height by 4 %; at 1/1200 s the ruck
+# is 25 % lower (experiments/paper-study/towel/plastic/convergence.md). Twice the springs' cost.
 HINGE_SUBSTEP_DT = 1.0 / 2400.0
 MIN_CONTACT_THICKNESS = 0.001  # m: vertex contact on a ~9 mm grid needs this margin at least
 
