@@ -35,6 +35,7 @@ LONG_FIRST = (
     "test_pybullet_towel.py::test_a_drag_on_a_heavily_wrinkled_towel_stays_healthy",  # ~47 s
     "test_pybullet_towel.py::test_a_press_on_a_flipped_corner_moves_both_layers",  # ~32 s
     "test_workcells.py::test_same_trial_twice_gives_the_same_results[sapien",  # ~30 s
+    "test_towel_plastic.py::test_a_flipped_corner_stays_once_a_hand_presses_its_crease",  # ~28 s
     "test_learning.py::test_a_value_training_on_random_drags_finds_the_best_drag",  # ~27 s
     "test_workcells.py::test_cli_runs_a_trial_and_refuses_bad_input",  # ~25 s
     "test_pybullet_towel.py::test_layers_never_pass_through_each_other",  # ~24 s

@@ -12,6 +12,7 @@ import numpy as np
 
 from .cantilever import CONTROL_DT
 from .cloth import WarpCloth
+from .params import Finger
 
 
 def folded_in_half(flat: np.ndarray, gap: float, line_x: float | None = None) -> tuple[np.ndarray, float]:
@@ -86,3 +87,43 @@ def pressed_fold(cloth: WarpCloth, flap_m: float, press_s: float = 1.0, settle_s
         cloth.step(CONTROL_DT)
     tip = flat[:, 0] > flat[:, 0].max() - 1e-6
     return float(np.linalg.norm(cloth.positions()[tip] - x[tip], axis=1).max())
+
+
+def flipped_corner(cloth: WarpCloth, reach_m: float, press_radius_m: float | None = None,
+                   settle_s: float = 3.0) -> float:
+    """The corner at the lowest x, y (with its two neighbours, a pinch) lifted 4 cm, carried
+    `reach_m` along the diagonal and laid on the cloth; with `press_radius_m`, while the hand
+    still holds the corner down, a fingertip of that radius runs along the fold line and back,
+    its underside on the two layers (a person creasing the fold). Then everything lets go;
+    returns the top-down coverage over the flat cloth's `settle_s` later."""
+    p = cloth.params
+    ids = np.array([0, 1, p.resolution])
+    start = cloth.positions()[ids].copy()
+    diagonal = np.array([1.0, 1.0, 0.0]) / math.sqrt(2.0)
+    previous = np.zeros(3)
+    for seconds, offset in ((0.6, np.array([0.0, 0.0, 0.04])), (1.6, diagonal * reach_m + [0.0, 0.0, 0.04]),
+                            (0.6, diagonal * reach_m + [0.0, 0.0, 0.005])):
+        steps = round(seconds / CONTROL_DT)
+        for k in range(1, steps + 1):
+            cloth.grab(ids, start + previous + (offset - previous) * k / steps)
+            cloth.step(CONTROL_DT)
+        previous = offset
+    held = start + previous
+    if press_radius_m is not None:
+        corner, laid = start[0, :2], held[0, :2]
+        middle = 0.5 * (corner + laid)
+        along = np.array([corner[1] - laid[1], laid[0] - corner[0]]) / np.linalg.norm(laid - corner)
+        z = cloth.table_z + 2.0 * p.thickness + press_radius_m  # the underside on the two layers
+        ends = [middle - 0.9 * reach_m * along, middle + 0.9 * reach_m * along]
+        centre = np.array([*ends[0], z + 0.03])
+        for goal, seconds in ((np.array([*ends[0], z]), 0.3), (np.array([*ends[1], z]), 1.5),
+                              (np.array([*ends[0], z]), 1.5), (np.array([*ends[0], z + 0.05]), 0.3)):
+            velocity = (goal - centre) / seconds
+            for _ in range(round(seconds / CONTROL_DT)):
+                cloth.grab(ids, held)
+                cloth.step(CONTROL_DT, Finger(centre.copy(), press_radius_m, velocity))
+                centre = centre + velocity * CONTROL_DT
+    cloth.release()
+    for _ in range(round(settle_s / CONTROL_DT)):
+        cloth.step(CONTROL_DT)
+    return cloth.coverage_area() / cloth.flat_area()

@@ -13,7 +13,7 @@ pytest.importorskip("warp")
 
 from backends.warp_cloth.cantilever import CONTROL_DT, hang_flap  # noqa: E402
 from backends.warp_cloth.cloth import WarpCloth  # noqa: E402
-from backends.warp_cloth.crease import crease_recovery, plastic_set, pressed_fold  # noqa: E402
+from backends.warp_cloth.crease import crease_recovery, flipped_corner, plastic_set, pressed_fold  # noqa: E402
 from backends.warp_cloth.params import ClothParams  # noqa: E402
 from flatten.cloth import ClothSpec, peirce_bending_length  # noqa: E402
 
@@ -125,3 +125,29 @@ def test_a_fold_pressed_by_a_palm_stays_folded():
           f"{sprung * 1000:.1f} mm on elastic hinges")
     assert moved < 0.005 < sprung
     assert cloth.health() is None
+
+
+HAND_HEEL_M = 0.03  # radius of what presses the crease: the heel of a hand (a 1.2 cm fingertip set nothing)
+
+
+def test_a_flipped_corner_stays_once_a_hand_presses_its_crease():
+    """Prediction: a corner laid over the towel 14 cm along the diagonal (the flap a triangle 7 cm
+    high, about 2c) bends round a loop of curvature ~1/c = 33 1/m, below the yield: elastic, its
+    flap weighs too little to hold it down, and it opens. Pressed along its fold line while the
+    hand holds the corner (a person creasing it), the crease bends to ~1/thickness, far past the
+    yield, and sets: the fold stays. Measured 3 s after letting go: laid, the coverage is back
+    above 0.99; pressed, it stays below 0.95; pressed on elastic hinges (no yield), above 0.99
+    again: the set is what keeps it."""
+    def run(yields: bool, press: float | None) -> float:
+        params = ClothParams.from_spec(ClothSpec(), bending="hinges")
+        cloth = WarpCloth(params if yields else dataclasses.replace(params, bend_yield_m=0.0))
+        cloth.reset_flat()
+        r = flipped_corner(cloth, 0.14, press)
+        assert cloth.health() is None
+        return r
+
+    laid, pressed, elastic = run(True, None), run(True, HAND_HEEL_M), run(False, HAND_HEEL_M)
+    print(f"\n14 cm corner flip: coverage 3 s after, laid {laid:.4f}, its crease pressed {pressed:.4f}, "
+          f"pressed on elastic hinges {elastic:.4f}")
+    assert laid > 0.99 and elastic > 0.99
+    assert pressed < 0.95
