@@ -242,4 +242,4 @@ def wrinkle_map_dict(wm: Any) -> dict[str, Any]:
     }
 
 
-__all__ = ["Observers", "Recorder", "Overlays", "decode_jpeg", "encode_jpeg", "uninterrupted", "wrinkle_map_dict"]
+__all__ = ["Observers", "Recorder", "Overlays", "decode_jpeg", "encode_jpeg", "wrinkle_map_dict"]
