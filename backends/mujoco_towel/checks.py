@@ -325,28 +325,34 @@ def flipped_corner(spec: ClothSpec = TOWEL, ref: Referee = DEFAULT, *, reach: fl
 
 def crease_recovery(spec: ClothSpec = TOWEL, ref: Referee | None = None, *, plastic: bool = True,
                     size_m: float = 0.1, width_m: float = 0.1, spacing_m: float = 0.005, gap_m: float | None = None,
-                    hold_s: float = 2.0, recover_s: float = 3.0, every_s: float = 0.5) -> dict:
+                    hold_s: float = 2.0, recover_s: float = 3.0, every_s: float = 0.5, held_kg: float = 1e4) -> dict:
     """The crease-recovery test (AATCC 66 / ISO 2313) as backends/warp_cloth/crease.py runs it on
     the Warp towel: a weightless strip (size_m along x, width_m along y, gravity off) high in the
     air is folded flat in half along its middle grid line (the half beyond laid back over the rest
-    `gap_m` above it, default the towel's thickness as Warp's self_collision_distance; the fold
+    `gap_m` above it, by default the towel's thickness, Warp's self_collision_distance; the fold
     line's vertices half-way up), both legs held for hold_s (every vertex farther than 1.5 cells
     from the fold line), then only the lower leg for recover_s. Returns the recovery angle (deg):
     between the lower leg (-x) and the chord from the crease to the middle of the free leg's tip
-    (0: still folded flat, 180: flat again), and the same every every_s of the recovery.
+    (0: still folded flat, 180: flat again), the same every every_s of the recovery, and how far
+    the held vertices drifted.
 
-    MuJoCo has no kinematic hold for flex vertices built at another place than their rest (pins
-    hold a vertex where the grid puts it, flat), so the held vertices are held as Warp's grab
-    holds them: each step their slide joints are set to the folded positions and their
-    velocities to zero. No self-collision (the legs are held apart during the press, and the
-    free leg opens away from the held one); Rayleigh damping 0.01 s (as the cantilever's)
-    settles the free leg's swing. The plastic set lives in mjData.plastic."""
+    The hold: flexcomp's pins hold a vertex where the flat grid puts it, not where the fold does,
+    and overwriting the held vertices' slide joints (and zeroing their velocities) every step, as
+    Warp's grab does, blew the strip up under the discrete integrator (its free vertices at 50
+    m/s within 0.2 s, at 90 and 30 deg folds as well; stable without the overwrite). So a held
+    vertex is made `held_kg` heavy (at rest, weightless: it moves under the crease's forces by
+    F t^2 / 2M, 0.01 mm over the press), and a released one gets its own mass back. No
+    self-collision (the legs are held apart during the press, the free leg opens away from the
+    held one);
+    Rayleigh damping 0.01 s (as the cantilever's) settles the free leg's swing. The plastic set
+    lives in mjData.plastic."""
     ref = ref or Referee()
     ref = Referee(**{**ref.__dict__, "plastic": plastic, "selfcollide": "none", "damping": max(ref.damping, 0.01),
                      "flex_radius": min(ref.flex_radius, 0.001)})
     nx, ny = round(size_m / spacing_m) + 1, round(width_m / spacing_m) + 1
     towel = Towel(spec, ref, count=(nx, ny), spacing=spacing_m, pos=(0.0, 0.0, 0.3), finger_xyz=None, table=False)
-    towel.m.opt.gravity[:] = 0.0  # weightless, as the standard's instrument makes the crease
+    m, d = towel.m, towel.d
+    m.opt.gravity[:] = 0.0  # weightless, as the standard's instrument makes the crease
     gap = spec.thickness_m if gap_m is None else gap_m
     flat = towel.rest
     columns = np.unique(flat[:, 0].round(6))
@@ -359,52 +365,47 @@ def crease_recovery(spec: ClothSpec = TOWEL, ref: Referee | None = None, *, plas
     x[top, 2] += gap
     x[on_line, 2] += 0.5 * gap
     towel.set_positions(x)
-    m, d = towel.m, towel.d
-    qadr = np.array([m.jnt_qposadr[m.body_jntadr[b]] for b in towel.bodies])
-    vadr = np.array([m.jnt_dofadr[m.body_jntadr[b]] for b in towel.bodies])
-    offset = x - towel.rest
+    qall = np.array([m.jnt_qposadr[m.body_jntadr[b]] + k for b in towel.bodies for k in range(3)])
+    own = m.body_mass[towel.bodies].copy()
 
-    def hold(ids) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        q = (qadr[ids][:, None] + np.arange(3)).ravel()
-        v = (vadr[ids][:, None] + np.arange(3)).ravel()
-        return q, v, offset[ids].ravel()
+    def positions() -> np.ndarray:  # from qpos: flexvert_xpos lags a step behind after mj_step
+        return towel.rest + d.qpos[qall].reshape(-1, 3)
 
     middle = np.abs(flat[:, 1] - flat[:, 1].mean()) < 0.25 * (flat[:, 1].max() - flat[:, 1].min())
     tip = middle & (s > s.max() - 1e-6)
     crease = middle & on_line
-    along = np.array([-1.0, 0.0, 0.0])
+    along = np.array([-1.0, 0.0, 0.0])  # the lower leg runs from the crease towards -x
 
-    qall = (qadr[:, None] + np.arange(3)).ravel()
-
-    def angle() -> float:  # from qpos: flexvert_xpos lags a step behind after mj_step
-        y = towel.rest + d.qpos[qall].reshape(-1, 3)
+    def angle() -> float:
+        y = positions()
         chord = y[tip].mean(axis=0) - y[crease].mean(axis=0)
         return math.degrees(math.acos(float(np.clip(chord @ along / np.linalg.norm(chord), -1.0, 1.0))))
 
-    legs = np.nonzero(np.abs(s) > 1.5 * spacing_m)[0]
-    lower = np.nonzero(s < -1.5 * spacing_m)[0]
+    legs = np.abs(s) > 1.5 * spacing_m
+    lower = s < -1.5 * spacing_m
     angles: list[float] = []
+    drift, pressed, set_after_hold = 0.0, 0.0, 0.0
     t0 = time.process_time()
-    for ids, seconds in ((legs, hold_s), (lower, recover_s)):
-        q, v, target = hold(ids)
-        steps = round(seconds / m.opt.timestep)
-        every = max(1, round(every_s / m.opt.timestep))
-        for k in range(steps):
-            d.qpos[q] = target
-            d.qvel[v] = 0.0
-            mujoco.mj_step(m, d)
-            if ids is lower and (k + 1) % every == 0:
-                angles.append(angle())
-        d.qpos[q] = target
-        d.qvel[v] = 0.0
+    for held, seconds in ((legs, hold_s), (lower, recover_s)):
+        m.body_mass[towel.bodies] = np.where(held, held_kg, own)
+        state = d.qpos.copy(), d.plastic.copy()
+        mujoco.mj_setConst(m, d)  # the masses take effect (it overwrites d's state: put back)
+        d.qpos[:], d.plastic[:] = state
+        d.qvel[:] = 0.0
         mujoco.mj_forward(m, d)
-        if ids is legs:
+        steps, every = round(seconds / m.opt.timestep), max(1, round(every_s / m.opt.timestep))
+        for k in range(steps):
+            mujoco.mj_step(m, d)
+            if held is lower and (k + 1) % every == 0:
+                angles.append(angle())
+        drift = max(drift, float(np.linalg.norm(positions()[held] - x[held], axis=1).max()))
+        if held is legs:
             pressed = angle()
             set_after_hold = float(np.abs(d.plastic).max()) if m.nplastic else 0.0
     towel.cpu_s += time.process_time() - t0
     towel.sim_s += hold_s + recover_s
-    y = towel.positions()
+    m.body_mass[towel.bodies] = own
     return dict(angle_deg=angle(), angles_deg=angles, pressed_deg=pressed, grid=(nx, ny), spacing_m=spacing_m,
-                gap_m=gap, plastic_max=float(np.abs(d.plastic).max()) if m.nplastic else 0.0,
-                plastic_after_hold=set_after_hold, nplastic=int(m.nplastic),
-                finite=bool(np.isfinite(y).all()), cpu_per_sim_s=towel.cpu_per_sim_s)
+                gap_m=gap, held_drift_m=drift, plastic_max=float(np.abs(d.plastic).max()) if m.nplastic else 0.0,
+                plastic_after_hold=set_after_hold, finite=bool(np.isfinite(positions()).all()),
+                cpu_per_sim_s=towel.cpu_per_sim_s)

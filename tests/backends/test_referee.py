@@ -22,6 +22,7 @@ import warp_twins  # noqa: E402  (tests/backends/warp_twins.py: the same checks 
 from backends.mujoco_towel.checks import (  # noqa: E402
     Towel,
     cantilever,
+    crease_recovery,
     drag_check,
     flipped_corner,
     ruck_profile,
@@ -286,3 +287,63 @@ def test_the_warp_towel_moves_the_layers_of_a_flipped_corner_as_mujoco(friction_
         assert abs(w["coverage_after"] - w["coverage_folded"]) < FLAP_COVERAGE
     else:
         assert w["moved_below_m"] < FLAP_SLIDES * w["ball_m"]
+
+
+# AATCC 66 / ISO 2313 on untreated woven cotton (test_towel_plastic.py, conf/cloth/towel.yaml)
+PUBLISHED_RECOVERY_DEG = (40.0, 90.0)
+# Warp vs MuJoCo, fixed before MuJoCo's crease was run: within 30 deg of each other, the spread
+# test_towel_plastic.py allows the Warp towel between its 10 mm and 5 mm grids
+CREASE_TO_WARP_DEG = 30.0
+ELASTIC_RECOVERY_DEG = 150.0  # with the yield off the crease springs (nearly) flat again
+
+
+@functools.cache
+def _mujoco_crease(plastic: bool, spacing_m: float = 0.005) -> dict:
+    return crease_recovery(SPEC, Referee(), plastic=plastic, spacing_m=spacing_m)
+
+
+MUJOCO_FINE_CREASE = pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
+    "measured on 5 mm cells (21 x 21): MuJoCo 26.9 deg | Warp 54.4 deg: MuJoCo's below the published "
+    "40-90 deg. With perfect plasticity each yielded hinge springs back by about the yield curvature x its "
+    "cell, and the crease is narrower than a cell, so the recovery shrinks with the cell, MuJoCo's faster "
+    "than Warp's (75.6 -> 26.9 deg against 67.6 -> 54.4 deg from 10 to 5 mm): the yield per unit length "
+    "means the same on every grid, the crease's width does not"))
+
+
+@pytest.mark.parametrize("cells", [11, pytest.param(21, marks=MUJOCO_FINE_CREASE)], ids=["10mm", "5mm"])
+def test_a_pressed_crease_recovers_to_the_published_angle_on_mujoco_as_on_warp(cells):
+    """Prediction (AATCC 66 / ISO 2313): a weightless 10 cm square of the towel folded flat in
+    half (the upper leg laid back 3 mm above the lower, the fold line half-way up), both legs held
+    2 s (every vertex farther than 1.5 cells from the fold line), then the lower leg alone 3 s,
+    recovers to the angle crease-recovery tests give woven cotton, 40-90 deg out of 180
+    (PUBLISHED_RECOVERY_DEG), with the bending yield on (MuJoCo: yield strain k_y t / 2, k_y = 85
+    1/m). Both engines on the same grid, `cells` x `cells` (10 mm: near the towel's 9 mm; 5 mm).
+    MuJoCo (checks.py crease_recovery): 2 ms, gravity 0, no self-collision, Rayleigh damping
+    0.01 s, the held vertices made 1e4 kg heavy. Warp: backends/warp_cloth/crease.py, as
+    test_towel_plastic.py runs it. They agree within CREASE_TO_WARP_DEG (30 deg), fixed before
+    MuJoCo was run."""
+    r = _mujoco_crease(True, 0.1 / (cells - 1))
+    w = warp_twins.crease_recovery(SPEC, resolution=cells)
+    print(f"\ncrease recovery, yield {SPEC.bending_yield_curvature_per_m:.0f} 1/m (published {PUBLISHED_RECOVERY_DEG}): "
+          f"MuJoCo {r['spacing_m'] * 1000:.0f} mm cells {r['angle_deg']:.1f} deg (every 0.5 s: "
+          f"{', '.join(f'{a:.1f}' for a in r['angles_deg'])}; pressed {r['pressed_deg']:.1f} deg, held drift "
+          f"{r['held_drift_m'] * 1000:.3f} mm; {r['cpu_per_sim_s']:.1f} CPU s per simulated s) "
+          f"| Warp {w['spacing_m'] * 1000:.0f} mm cells {w['angle_deg']:.1f} deg "
+          f"(largest plastic set {w['plastic_set_per_m']:.0f} 1/m)")
+    assert r["finite"] and r["held_drift_m"] < 1e-4 and r["pressed_deg"] < 5.0
+    assert w["healthy"]
+    lo, hi = PUBLISHED_RECOVERY_DEG
+    assert lo <= w["angle_deg"] <= hi
+    assert lo <= r["angle_deg"] <= hi
+    assert abs(r["angle_deg"] - w["angle_deg"]) <= CREASE_TO_WARP_DEG
+
+
+def test_an_elastic_crease_springs_back_flat_on_mujoco():
+    """The control: the same crease on MuJoCo with the yield off (elastic: nothing sets) springs
+    back far more, past ELASTIC_RECOVERY_DEG (150 deg): the yield is what keeps the crease."""
+    r = _mujoco_crease(False)
+    print(f"\nelastic crease: MuJoCo {r['spacing_m'] * 1000:.0f} mm cells {r['angle_deg']:.1f} deg (every 0.5 s: "
+          f"{', '.join(f'{a:.1f}' for a in r['angles_deg'])}; pressed {r['pressed_deg']:.1f} deg; "
+          f"{r['cpu_per_sim_s']:.1f} CPU s per simulated s)")
+    assert r["finite"] and r["held_drift_m"] < 1e-4 and r["pressed_deg"] < 5.0
+    assert r["angle_deg"] > ELASTIC_RECOVERY_DEG

@@ -209,3 +209,25 @@ def flipped_corner(spec: ClothSpec | None = None, *, radius: float, reach: float
                 moved_rest_m=float(moved[~flap].mean()), ball_m=distance, coverage_folded=cov0,
                 coverage_pressed=pressed[0], coverage_after=cloth.coverage_area() / cloth.flat_area(),
                 healthy=cloth.health() is None)
+
+
+# ----------------------------------------------------------------------------- crease recovery
+
+
+def crease_recovery(spec: ClothSpec | None = None, *, resolution: int = 11) -> dict:
+    """backends/warp_cloth/crease.py crease_recovery (test_towel_plastic.py's) on a 10 cm square of
+    the towel, weightless (gravity 0), on `resolution` x `resolution` vertices (11: 10 mm cells),
+    hinges with the plastic set: folded flat in half with the layer gap self_collision_distance
+    (3 mm), both legs held 2 s, the lower one 3 s. MuJoCo's (checks.py) holds its legs by making
+    the held vertices heavy; Warp's grab holds them kinematically."""
+    import dataclasses
+
+    from backends.warp_cloth.crease import crease_recovery as recover
+    from backends.warp_cloth.crease import plastic_set
+
+    spec = dataclasses.replace(spec or ClothSpec(), size_m=0.1)
+    cloth = WarpCloth(ClothParams.from_spec(spec, bending="hinges", resolution=resolution, gravity=0.0))
+    cloth.reset_flat()
+    angle = recover(cloth)
+    return dict(angle_deg=angle, spacing_m=cloth.params.spacing, plastic_set_per_m=plastic_set(cloth),
+                healthy=cloth.health() is None)
