@@ -37,6 +37,7 @@ LONG_FIRST = (
     "test_workcells.py::test_same_trial_twice_gives_the_same_results[sapien",  # ~30 s
     "test_towel_plastic.py::test_a_flipped_corner_stays_once_a_hand_presses_its_crease",  # ~28 s
     "test_learning.py::test_a_value_training_on_random_drags_finds_the_best_drag",  # ~27 s
+    "test_pybullet_towel.py::test_bullets_stretch_limit_is_its_own",  # ~25 s
     "test_workcells.py::test_cli_runs_a_trial_and_refuses_bad_input",  # ~25 s
     "test_pybullet_towel.py::test_layers_never_pass_through_each_other",  # ~24 s
     "test_calibration.py::test_calibration_on_sapien_end_to_end_then_a_trial_uses_the_file",  # ~22 s

@@ -24,6 +24,7 @@ from backends.pybullet.cloth import BulletCloth  # noqa: E402
 from backends.pybullet.cloth_params import (  # noqa: E402
     BULLET_SINK_LIMIT,
     FOLD_BENDING_SCALE,
+    MAX_STABLE_ELASTIC,
     STATIC_GAIN_BY_DENSITY,
     BulletClothParams,
 )
@@ -500,3 +501,26 @@ def test_peirces_cantilever_reads_the_towels_bending_length_on_bullets_towel():
               f"droops {angle:.1f} deg (elastica {cantilever_chord_angle(free, SPEC.bending_length_m):.1f} deg), at rest "
               f"after {settled:.1f} s: c = {c * 100:.2f} cm")
     assert read[f"FOLD_BENDING_SCALE 1/{1 / FOLD_BENDING_SCALE:.0f}"] == pytest.approx(SPEC.bending_length_m, rel=0.1)
+
+
+def test_bullets_stretch_limit_is_its_own():
+    """The towel's stretch, 4900 N/m, would lengthen it by 0.125 N / (4900 N/m x 0.35 m) = 7e-5
+    under the table's whole pull: inextensible for the task. Bullet's explicit springs carry only
+    MAX_STABLE_ELASTIC (40 N/m) at 1/240 s, Bullet's limit and not the towel's: there the flat 8 cm
+    drag stretches no edge by more than 1 % and stays healthy; at twice it the same drag blows
+    the cloth up (so the clamp is as high as Bullet allows)."""
+    base = BulletClothParams.from_spec(SPEC)
+    assert base.spring_elastic_stiffness == MAX_STABLE_ELASTIC < SPEC.stretch_stiffness_n_per_m
+    found = {}
+    for k in (MAX_STABLE_ELASTIC, 2 * MAX_STABLE_ELASTIC):
+        cloth = BulletCloth(dataclasses.replace(base, spring_elastic_stiffness=k), center_xy=CENTRE)
+        press_drag(cloth, CENTRE + [0.12, 0.0], (1.0, 0.0), 0.08)
+        y = cloth.positions()
+        strain = float((np.linalg.norm(y[cloth._edge_i] - y[cloth._edge_j], axis=1) / cloth._rest_len).max() - 1.0)
+        found[k] = (cloth.health(), strain)
+        cloth.close()
+    print(f"\nflat 8 cm drag on Bullet's towel: stretch springs {MAX_STABLE_ELASTIC:.0f} N/m: largest strain "
+          f"{found[MAX_STABLE_ELASTIC][1] * 100:.2f} %, {found[MAX_STABLE_ELASTIC][0] or 'healthy'}; "
+          f"{2 * MAX_STABLE_ELASTIC:.0f} N/m: {found[2 * MAX_STABLE_ELASTIC][0]}")
+    assert found[MAX_STABLE_ELASTIC][0] is None and found[MAX_STABLE_ELASTIC][1] < 0.01
+    assert found[2 * MAX_STABLE_ELASTIC][0] is not None and "blew up" in found[2 * MAX_STABLE_ELASTIC][0]
