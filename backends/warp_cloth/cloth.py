@@ -265,6 +265,16 @@ class WarpCloth:
         r = self._resist.numpy()
         return float(np.hypot(r[0], r[1])) * 1e-6, bool(self._slipped.numpy()[0])
 
+    def finger_pull(self) -> float:
+        """N: the horizontal force with which the finger drags the patch it grips (last substep),
+        by Coulomb on the pressed stack: the friction under the patch (the weakest interface's
+        coefficient x the press force) plus the pull of the cloth the patch drags (`grip()`,
+        the part that crosses the patch's edge); 0 while no grip holds or once it slipped."""
+        pull, slipped = self.grip()
+        if slipped or not self.pinched().any():
+            return 0.0
+        return float(self._grip_mu.numpy()[0] * self._finger_force.numpy()[0]) + pull
+
     def vertex_normals(self) -> np.ndarray:
         x = self.positions()
         f = self._faces

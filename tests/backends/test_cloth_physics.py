@@ -176,8 +176,9 @@ def test_deterministic(params):
 # coefficients cloth-table 0.26, cloth-cloth 0.8, finger-cloth 1.1; the finger presses F = 4 N.
 
 W = ClothSpec().weight_n
+PRESS = 4.0  # N
 TABLE_PULL = ClothSpec().friction_table * W  # 0.125 N: what sliding the whole towel takes
-GRIP_HEADROOM = (ClothSpec().friction_finger - ClothSpec().friction_table) * 4.0  # 3.4 N
+GRIP_HEADROOM = (ClothSpec().friction_finger - ClothSpec().friction_table) * PRESS  # 3.4 N
 
 
 def test_the_towels_parameters_are_the_defaults():
@@ -348,25 +349,35 @@ def test_a_flat_towel_dragged_outward_moves_whole_with_the_finger(start, directi
     """Coulomb: sliding the whole towel takes 0.26 x 0.48 N = 0.125 N, far below the grip's
     headroom (1.1 - 0.26) x 4 N = 3.4 N. So the finger does not slip, the patch under it moves
     the full 8 cm, the towel behind follows as a whole (its centroid ~8 cm) and stays flat
-    (R >= 0.98); the pull the grip measures is the table friction, ~0.125 N."""
+    (R >= 0.98); the pull across the patch's edge (`grip()`) is the towel's table friction,
+    ~0.125 N, and the finger drags with that and the table's friction under the pressed patch,
+    0.26 x (4 N + 0.48 N) = 1.165 N in all (`finger_pull()`; MuJoCo reads 1.166 N, test_referee.py)."""
     cloth = WarpCloth(ClothParams())
     cloth.reset_flat()
     x0 = cloth.positions()
     under = np.hypot(x0[:, 0] - start[0], x0[:, 1] - start[1]) < R
-    log = []
-    press_drag(cloth, start, direction, D, on_step=lambda c, _: log.append(c.grip()))
+    log, pulls = [], []
+
+    def on_step(c: WarpCloth, _) -> None:
+        log.append(c.grip())
+        pulls.append(c.finger_pull())
+
+    press_drag(cloth, start, direction, D, on_step=on_step)
     d = np.array(direction, float) / np.linalg.norm(direction)
     moved = cloth.positions() - x0
     patch, centroid = float(moved[under, :2].mean(axis=0) @ d), float(moved[:, :2].mean(axis=0) @ d)
     r = cloth.coverage_area() / cloth.flat_area()
     pull = max(f for f, _ in log)
+    dragging = float(np.median(pulls[len(pulls) // 2:]))
+    coulomb = ClothSpec().friction_table * (PRESS + W)
     print(f"\nflat towel, {D} m outward: patch {patch / D:.2f} d, centroid {centroid / D:.2f} d, R {r:.3f}, "
           f"grip pull {pull:.3f} N (Coulomb {TABLE_PULL:.3f} N, headroom {GRIP_HEADROOM:.2f} N), "
-          f"slipped {any(s for _, s in log)}")
+          f"the finger's pull {dragging:.3f} N (Coulomb {coulomb:.3f} N), slipped {any(s for _, s in log)}")
     assert not any(s for _, s in log)
     assert patch >= 0.95 * D and centroid >= 0.9 * D
     assert r >= 0.98
     assert pull == pytest.approx(TABLE_PULL, rel=0.3)
+    assert dragging == pytest.approx(coulomb, rel=0.05)
     assert cloth.health() is None
 
 
