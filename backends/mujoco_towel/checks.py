@@ -323,6 +323,23 @@ def flipped_corner(spec: ClothSpec = TOWEL, ref: Referee = DEFAULT, *, reach: fl
 # ----------------------------------------------------------------------------- crease recovery
 
 
+def folded_back(flat: np.ndarray, gap: float, line_x: float) -> tuple[np.ndarray, np.ndarray]:
+    """The flat strip folded along its grid line nearest x = line_x, as
+    backends/warp_cloth/crease.py folds the Warp cloth: the cloth beyond laid back `gap` above
+    the rest, the fold line's own vertices half-way up. Returns the folded positions and each
+    vertex's distance along the strip from the fold line."""
+    columns = np.unique(flat[:, 0].round(6))
+    line = float(columns[np.argmin(np.abs(columns - line_x))])
+    s = flat[:, 0] - line
+    on_line = np.abs(s) < 0.25 * float(np.min(np.diff(columns)))
+    top = (s > 0) & ~on_line
+    x = flat.copy()
+    x[top, 0] = line - s[top]
+    x[top, 2] += gap
+    x[on_line, 2] += 0.5 * gap
+    return x, s
+
+
 def crease_recovery(spec: ClothSpec = TOWEL, ref: Referee | None = None, *, plastic: bool = True,
                     size_m: float = 0.1, width_m: float = 0.1, spacing_m: float = 0.005, gap_m: float | None = None,
                     hold_s: float = 2.0, recover_s: float = 3.0, every_s: float = 0.5, held_kg: float = 1e4) -> dict:
@@ -355,15 +372,7 @@ def crease_recovery(spec: ClothSpec = TOWEL, ref: Referee | None = None, *, plas
     m.opt.gravity[:] = 0.0  # weightless, as the standard's instrument makes the crease
     gap = spec.thickness_m if gap_m is None else gap_m
     flat = towel.rest
-    columns = np.unique(flat[:, 0].round(6))
-    line = float(columns[np.argmin(np.abs(columns - 0.5 * (columns[0] + columns[-1])))])
-    s = flat[:, 0] - line  # along the strip from the fold line
-    on_line = np.abs(s) < 0.25 * spacing_m
-    top = (s > 0) & ~on_line
-    x = flat.copy()
-    x[top, 0] = line - s[top]
-    x[top, 2] += gap
-    x[on_line, 2] += 0.5 * gap
+    x, s = folded_back(flat, gap, 0.5 * (flat[:, 0].min() + flat[:, 0].max()))
     towel.set_positions(x)
     qall = np.array([m.jnt_qposadr[m.body_jntadr[b]] + k for b in towel.bodies for k in range(3)])
     own = m.body_mass[towel.bodies].copy()
@@ -373,7 +382,7 @@ def crease_recovery(spec: ClothSpec = TOWEL, ref: Referee | None = None, *, plas
 
     middle = np.abs(flat[:, 1] - flat[:, 1].mean()) < 0.25 * (flat[:, 1].max() - flat[:, 1].min())
     tip = middle & (s > s.max() - 1e-6)
-    crease = middle & on_line
+    crease = middle & (np.abs(s) < 0.25 * spacing_m)  # the fold line's vertices
     along = np.array([-1.0, 0.0, 0.0])  # the lower leg runs from the crease towards -x
 
     def angle() -> float:
@@ -409,3 +418,80 @@ def crease_recovery(spec: ClothSpec = TOWEL, ref: Referee | None = None, *, plas
                 gap_m=gap, held_drift_m=drift, plastic_max=float(np.abs(d.plastic).max()) if m.nplastic else 0.0,
                 plastic_after_hold=set_after_hold, finite=bool(np.isfinite(positions()).all()),
                 cpu_per_sim_s=towel.cpu_per_sim_s)
+
+
+# ----------------------------------------------------------------------------- a fold pressed by a palm
+
+
+def pressed_fold(spec: ClothSpec = TOWEL, ref: Referee | None = None, *, plastic: bool = True, flap_m: float = 0.085,
+                 length_m: float | None = None, width_m: float = 0.1, spacing_m: float | None = None,
+                 gap_m: float | None = None, press_s: float = 1.0, settle_s: float = 3.0,
+                 held_kg: float = 1e4) -> dict:
+    """backends/warp_cloth/crease.py pressed_fold on the MuJoCo towel, on the table with gravity:
+    a strip of the towel (length_m along x, by default the towel's 0.35 m; width_m along y) whose
+    last flap_m along x (to the nearest grid line) is folded back over it `gap_m` above the layer
+    under it (by default the towel's thickness, 2 flex radii: the layers touch), the fold line's
+    vertices half-way up; the flap (every vertex farther than 1.5 cells beyond the fold line) held
+    where it lies for press_s (a palm), released, and left settle_s. Returns how far the flap's
+    tip moved from where the palm left it (the largest over the tip's vertices) and the largest
+    plastic set.
+
+    The palm holds as crease_recovery's hold does: a held vertex is made `held_kg` heavy, and
+    gravity-compensated (body_gravcomp 1) so that its weight does not press it into the layer under
+    it; released, it gets its own mass and weight back. The grid is by default the Warp towel's
+    (0.35 m / 39 cells, 8.97 mm, along both axes; the 1.5 mm flex radius is far under the
+    h / (2 sqrt 2) self-collision needs). Self-collision on (the flap rests on the layer under
+    it, cloth on cloth 0.8); Rayleigh damping 0.01 s (as the cantilever's and the crease's)."""
+    ref = ref or Referee()
+    ref = Referee(**{**ref.__dict__, "plastic": plastic, "selfcollide": "auto", "damping": max(ref.damping, 0.01)})
+    length = spec.size_m if length_m is None else length_m
+    h = spec.size_m / 39 if spacing_m is None else spacing_m
+    nx, ny = round(length / h) + 1, round(width_m / h) + 1
+    towel = Towel(spec, ref, count=(nx, ny), spacing=h, pos=(0.0, 0.0, ref.flex_radius), finger_xyz=None)
+    m, d = towel.m, towel.d
+    gap = spec.thickness_m if gap_m is None else gap_m
+    flat = towel.rest
+    x, s = folded_back(flat, gap, flat[:, 0].max() - flap_m)
+    towel.set_positions(x)
+    qall = np.array([m.jnt_qposadr[m.body_jntadr[b]] + k for b in towel.bodies for k in range(3)])
+    own = m.body_mass[towel.bodies].copy()
+    own_comp = m.body_gravcomp[towel.bodies].copy()
+
+    def positions() -> np.ndarray:  # from qpos: flexvert_xpos lags a step behind after mj_step
+        return towel.rest + d.qpos[qall].reshape(-1, 3)
+
+    flap = s > 1.5 * h
+    tip = s > s.max() - 1e-6
+    none = np.zeros(len(s), bool)
+    drift, left, set_after_press = 0.0, x.copy(), 0.0
+    t0 = time.process_time()
+    for held, seconds in ((flap, press_s), (none, settle_s)):
+        m.body_mass[towel.bodies] = np.where(held, held_kg, own)
+        m.body_gravcomp[towel.bodies] = np.where(held, 1.0, own_comp)
+        state = d.qpos.copy(), d.qvel.copy(), d.plastic.copy()
+        mujoco.mj_setConst(m, d)  # the masses take effect (it overwrites d's state: put back)
+        d.qpos[:], d.qvel[:], d.plastic[:] = state
+        if held is flap:
+            d.qvel[:] = 0.0
+        mujoco.mj_forward(m, d)
+        for _ in range(round(seconds / m.opt.timestep)):
+            mujoco.mj_step(m, d)
+        if held is flap:
+            left = positions()
+            drift = float(np.linalg.norm(left[flap] - x[flap], axis=1).max())
+            set_after_press = float(np.abs(d.plastic).max()) if m.nplastic else 0.0
+    towel.cpu_s += time.process_time() - t0
+    towel.sim_s += press_s + settle_s
+    m.body_mass[towel.bodies] = own
+    m.body_gravcomp[towel.bodies] = own_comp
+    y = positions()
+    moved = y - left
+    return dict(tip_moved_m=float(np.linalg.norm(moved[tip], axis=1).max()),
+                tip_shift_m=tuple(float(v) for v in moved[tip].mean(axis=0)),
+                lower_shift_m=tuple(float(v) for v in moved[s < -1.5 * h].mean(axis=0)),
+                tip_from_laid_m=float(np.linalg.norm(y[tip] - x[tip], axis=1).max()),
+                tip_lift_m=float((y[tip, 2] - left[tip, 2]).max()), flap_m=float(s.max()),
+                grid=(nx, ny), spacing_m=h, gap_m=gap, held_drift_m=drift,
+                plastic_after_press=set_after_press,
+                plastic_max=float(np.abs(d.plastic).max()) if m.nplastic else 0.0,
+                finite=bool(np.isfinite(y).all()), cpu_per_sim_s=towel.cpu_per_sim_s)

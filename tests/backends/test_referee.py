@@ -347,3 +347,73 @@ def test_an_elastic_crease_springs_back_flat_on_mujoco():
           f"{r['cpu_per_sim_s']:.1f} CPU s per simulated s)")
     assert r["finite"] and r["held_drift_m"] < 1e-4 and r["pressed_deg"] < 5.0
     assert r["angle_deg"] > ELASTIC_RECOVERY_DEG
+
+
+# A fold pressed by a palm (test_towel_plastic.py test_a_fold_pressed_by_a_palm_stays_folded): the
+# towel's last 8.5 cm folded back over it on the table, held 1 s, released; a set crease springs
+# back with at most B k_y = 0.0090 N m/m < the flap's weight moment w L^2 / 2 = 0.0142 N m/m.
+# Warp vs MuJoCo, fixed before MuJoCo's fold was run: both tips within 5 mm of where the palm left
+# them 3 s after it lifts, with the yield on (the Warp test's bar)
+PRESSED_FOLD_TIP_M = 0.005
+PRESSED_FOLD_FLAP_M = 0.085
+PRESSED_FOLD_STRIP_M = 0.045  # MuJoCo's strip (6 vertices wide): 0.1 m costs 24 CPU s per simulated s
+
+
+@functools.cache
+def _mujoco_fold(plastic: bool) -> dict:
+    from backends.mujoco_towel.checks import pressed_fold
+
+    return pressed_fold(SPEC, Referee(), plastic=plastic, flap_m=PRESSED_FOLD_FLAP_M, width_m=PRESSED_FOLD_STRIP_M)
+
+
+def _print_fold(label: str, r: dict, w: dict) -> None:
+    sx, sy, sz = r["tip_shift_m"]
+    print(f"\npressed fold {PRESSED_FOLD_FLAP_M * 100:.1f} cm, {label}: MuJoCo {r['grid'][0]} x {r['grid'][1]} "
+          f"({r['spacing_m'] * 1000:.2f} mm, flap {r['flap_m'] * 100:.2f} cm) tip moved {r['tip_moved_m'] * 1000:.1f} mm "
+          f"(x {sx * 1000:.1f}, y {sy * 1000:.1f}, z {sz * 1000:.2f} mm; lift {r['tip_lift_m'] * 1000:.2f} mm; "
+          f"{r['cpu_per_sim_s']:.1f} CPU s per simulated s) | Warp 40 x 40 tip moved {w['tip_moved_m'] * 1000:.1f} mm "
+          f"(largest plastic set {w['plastic_set_per_m']:.0f} 1/m)")
+
+
+MUJOCO_PRESSED_FOLD = pytest.mark.xfail(strict=True, raises=AssertionError, reason=(
+    "measured: MuJoCo (40 x 6 strip of the Warp grid, 8.97 mm, self-collision on) tip moved 8.9 mm | Warp "
+    "0.7 mm. MuJoCo's flap does not lift (tip z -0.02 mm): it slides 8.4 mm sideways, along the fold line, "
+    "most of it within 0.1 s of the palm lifting; the elastic fold slides 37 mm along y and 15 mm along x and "
+    "lifts 0.5 mm. The same with a 3.5 mm gap, with flex radii 0.75 and 0.5 mm and with the fold line's "
+    "vertices set back to make the crease edges unstretched. The push is the shell's passive force: 0.028 N "
+    "along y on the flap at release, with elastic2d 'both' only ('stretch' alone: 0.003 N, which friction "
+    "holds; 'bend' alone: 0). Likely cause: the 180 deg crease on flexcomp's (1, 1)-split cells, whose "
+    "mirrored flap makes the crease's triangles chiral; the flap's friction on the layer under it "
+    "(0.8 x 0.012 N) does not hold it"))
+
+
+@MUJOCO_PRESSED_FOLD
+def test_a_fold_pressed_by_a_palm_stays_folded_on_mujoco_as_on_warp():
+    """Prediction (test_towel_plastic.py): with the yield on, the pressed crease has set and
+    springs back with at most B k_y = 0.0090 N m/m, less than the flap's weight moment
+    w L^2 / 2 = 0.0142 N m/m: the flap stays, its tip within PRESSED_FOLD_TIP_M (5 mm) of where the
+    palm left it 3 s after the palm lifts. MuJoCo (checks.py pressed_fold): a 35 x 4.5 cm strip on
+    the Warp towel's grid (8.97 mm cells, 40 x 6), on the table with gravity, self-collision on,
+    2 ms, Rayleigh damping 0.01 s, the flap made 1e4 kg heavy and gravity-compensated while held.
+    Warp: crease.py pressed_fold on the whole 40 x 40 towel. Agreement: both under 5 mm, fixed
+    before MuJoCo was run."""
+    r = _mujoco_fold(True)
+    w = warp_twins.pressed_fold(SPEC, flap_m=PRESSED_FOLD_FLAP_M)
+    _print_fold(f"yield {SPEC.bending_yield_curvature_per_m:.0f} 1/m", r, w)
+    assert r["finite"] and r["held_drift_m"] < 1e-4 and r["plastic_after_press"] > 0.0
+    assert w["healthy"] and w["tip_moved_m"] < PRESSED_FOLD_TIP_M
+    assert r["tip_moved_m"] < PRESSED_FOLD_TIP_M
+
+
+def test_an_elastic_pressed_fold_moves_on_mujoco_as_on_warp():
+    """The control: the same fold with the yield off (elastic hinges, nothing sets) pushes with
+    ~B pi / h = 0.037 N m/m, more than the weight's moment: its tip moves farther than
+    PRESSED_FOLD_TIP_M (5 mm) on both (Warp 9.2 mm, its test's control). MuJoCo's figure is
+    printed with its components: it moves the flap along the fold line, not up (see
+    MUJOCO_PRESSED_FOLD)."""
+    r = _mujoco_fold(False)
+    w = warp_twins.pressed_fold(SPEC, flap_m=PRESSED_FOLD_FLAP_M, plastic=False)
+    _print_fold("elastic", r, w)
+    assert r["finite"] and r["held_drift_m"] < 1e-4 and r["plastic_max"] == 0.0
+    assert w["healthy"] and w["tip_moved_m"] > PRESSED_FOLD_TIP_M
+    assert r["tip_moved_m"] > PRESSED_FOLD_TIP_M

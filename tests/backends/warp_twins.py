@@ -231,3 +231,26 @@ def crease_recovery(spec: ClothSpec | None = None, *, resolution: int = 11) -> d
     angle = recover(cloth)
     return dict(angle_deg=angle, spacing_m=cloth.params.spacing, plastic_set_per_m=plastic_set(cloth),
                 healthy=cloth.health() is None)
+
+
+# ----------------------------------------------------------------------------- a fold pressed by a palm
+
+
+def pressed_fold(spec: ClothSpec | None = None, *, flap_m: float = 0.085, plastic: bool = True) -> dict:
+    """backends/warp_cloth/crease.py pressed_fold (test_towel_plastic.py's) on the whole towel on
+    the table, with gravity, 40 x 40 hinges: the last flap_m along x folded back over it 3 mm above
+    (self_collision_distance), the flap held 1 s by the grab (kinematic; MuJoCo's is made heavy and
+    gravity-compensated), released, 3 s; the tip's displacement. `plastic` False: the same hinges
+    with the yield off (bend_yield_m 0), as the Warp test's elastic control. MuJoCo's runs on a
+    4.5 cm strip of the same grid (checks.py pressed_fold), Warp's on the whole towel."""
+    import dataclasses
+
+    from backends.warp_cloth.crease import plastic_set
+    from backends.warp_cloth.crease import pressed_fold as press
+
+    cloth = towel(spec)
+    if not plastic:
+        cloth = WarpCloth(dataclasses.replace(cloth.params, bend_yield_m=0.0))
+        cloth.reset_flat()
+    moved = press(cloth, flap_m)
+    return dict(tip_moved_m=moved, plastic_set_per_m=plastic_set(cloth), healthy=cloth.health() is None)
