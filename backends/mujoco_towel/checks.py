@@ -14,6 +14,15 @@ from flatten.cloth import ClothSpec, peirce_bending_length
 from .model import BALL_RADIUS, DEFAULT, TOWEL, Referee, towel_xml
 
 
+def step_stable(m: mujoco.MjModel, d: mujoco.MjData) -> None:
+    """One mj_step. MuJoCo resets an unstable simulation (NaN or huge accelerations) to its initial
+    state, warns in MUJOCO_LOG.TXT and goes on; a check's figure from such a run would be a reset
+    towel's, so it raises instead."""
+    mujoco.mj_step(m, d)
+    if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number:
+        raise RuntimeError(f"MuJoCo's simulation went unstable (NaN or huge accelerations) at t = {d.time:.4f} s")
+
+
 class Towel:
     """A compiled model and its data, with the vertices' positions in world coordinates."""
 
@@ -61,7 +70,7 @@ class Towel:
     def step(self, seconds: float, on_step=None) -> None:
         t0 = time.process_time()
         for _ in range(round(seconds / self.m.opt.timestep)):
-            mujoco.mj_step(self.m, self.d)
+            step_stable(self.m, self.d)
             if on_step is not None:
                 on_step(self)
         self.cpu_s += time.process_time() - t0
@@ -404,7 +413,7 @@ def crease_recovery(spec: ClothSpec = TOWEL, ref: Referee | None = None, *, plas
         mujoco.mj_forward(m, d)
         steps, every = round(seconds / m.opt.timestep), max(1, round(every_s / m.opt.timestep))
         for k in range(steps):
-            mujoco.mj_step(m, d)
+            step_stable(m, d)
             if held is lower and (k + 1) % every == 0:
                 angles.append(angle())
         drift = max(drift, float(np.linalg.norm(positions()[held] - x[held], axis=1).max()))
@@ -475,7 +484,7 @@ def pressed_fold(spec: ClothSpec = TOWEL, ref: Referee | None = None, *, plastic
             d.qvel[:] = 0.0
         mujoco.mj_forward(m, d)
         for _ in range(round(seconds / m.opt.timestep)):
-            mujoco.mj_step(m, d)
+            step_stable(m, d)
         if held is flap:
             left = positions()
             drift = float(np.linalg.norm(left[flap] - x[flap], axis=1).max())
