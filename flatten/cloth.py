@@ -200,6 +200,15 @@ class StackFrictions(Protocol):
     def friction_finger(self) -> float: ...
 
 
+def ruck_opening_height(spec: ClothSpec, length_beyond_m: float) -> float:
+    """The crest height (m) above which a drag away from a ruck opens it rather than sliding the
+    cloth beyond: the pull T makes a moment T h at the crest, which the bending hysteresis holds
+    up to HB = (2HB/B) / 2 x B, and T is at most the table's friction on the cloth beyond the
+    ruck, mu q L_b, so h* = HB / (mu q L_b)."""
+    hb = spec.bending_hysteresis_per_m / 2.0 * spec.flexural_rigidity_nm
+    return hb / (spec.friction_table * spec.areal_density_kg_m2 * GRAVITY * length_beyond_m)
+
+
 def pressed_stack_motion(spec: StackFrictions, layers: int, force_n: float) -> StackMotion:
     """Coulomb friction on a pressed stack: the interface with the lowest coefficient gives
     way first (finger-top layer, a cloth-cloth interface, or the bottom layer on the table).

@@ -107,8 +107,9 @@ def _edge_grad(ax: wp.vec3, e: wp.vec3, h: float):
 
 @wp.func
 def _move_hinge(x: wp.array(dtype=wp.vec3), w: wp.array(dtype=float), axis: wp.array(dtype=wp.vec3),
-                a: int, m: int, b: int, h: float, c: float, alpha: float, lam: float):
-    # one XPBD step of a hinge constraint of value c; returns the multiplier's change
+                a: int, m: int, b: int, h: float, c: float, alpha: float, lam: float, limit: float):
+    # one XPBD step of a hinge constraint of value c; returns the multiplier's change. limit >= 0:
+    # the multiplier (a force times dt^2) stays within +-limit (a friction)
     ax = _axis(axis, m, b, x.shape[0])
     ga = _edge_grad(ax, x[m] - x[a], h)
     gb = _edge_grad(ax, x[b] - x[m], h)
@@ -117,6 +118,8 @@ def _move_hinge(x: wp.array(dtype=wp.vec3), w: wp.array(dtype=float), axis: wp.a
     if wsum == 0.0:
         return 0.0
     dlam = (-c - alpha * lam) / (wsum + alpha)
+    if limit >= 0.0:
+        dlam = wp.clamp(lam + dlam, -limit, limit) - lam
     x[a] = x[a] + ga * (w[a] * dlam)
     x[m] = x[m] + gm * (w[m] * dlam)
     x[b] = x[b] + gb * (w[b] * dlam)
@@ -138,7 +141,7 @@ def solve_hinge(x: wp.array(dtype=wp.vec3), w: wp.array(dtype=float), axis: wp.a
         lam[t] = 0.0
     dt = sub_dt[0]
     c = _bend(x, axis, a, m, b, h) - rest[t]
-    lam[t] = lam[t] + _move_hinge(x, w, axis, a, m, b, h, c, compliance[t] / (dt * dt), lam[t])
+    lam[t] = lam[t] + _move_hinge(x, w, axis, a, m, b, h, c, compliance[t] / (dt * dt), lam[t], -1.0)
 
 
 @wp.kernel
@@ -156,23 +159,9 @@ def hold_hinge(x: wp.array(dtype=wp.vec3), w: wp.array(dtype=float), axis: wp.ar
     if first != 0:
         lam[t] = 0.0
     dt = sub_dt[0]
-    limit = friction * dt * dt  # XPBD's multiplier is a force times dt^2
-    alpha = hold_compliance / (dt * dt)
     c = _bend(x, axis, a, m, b, h) - anchor[t]
-    # the unclamped step, then the clamped one: the friction's multiplier stays within +-limit
-    ax = _axis(axis, m, b, x.shape[0])
-    ga = _edge_grad(ax, x[m] - x[a], h)
-    gb = _edge_grad(ax, x[b] - x[m], h)
-    gm = -(ga + gb)
-    wsum = w[a] * wp.dot(ga, ga) + w[m] * wp.dot(gm, gm) + w[b] * wp.dot(gb, gb)
-    if wsum == 0.0:
-        return
-    total = wp.clamp(lam[t] + (-c - alpha * lam[t]) / (wsum + alpha), -limit, limit)
-    dlam = total - lam[t]
-    lam[t] = total
-    x[a] = x[a] + ga * (w[a] * dlam)
-    x[m] = x[m] + gm * (w[m] * dlam)
-    x[b] = x[b] + gb * (w[b] * dlam)
+    lam[t] = lam[t] + _move_hinge(x, w, axis, a, m, b, h, c, hold_compliance / (dt * dt), lam[t],
+                                  friction * dt * dt)
 
 
 @wp.kernel

@@ -21,7 +21,13 @@ from backends.warp_cloth.bench import bench_cloth  # noqa: E402
 from backends.warp_cloth.cantilever import hang_flap  # noqa: E402
 from backends.warp_cloth.cloth import WarpCloth  # noqa: E402
 from backends.warp_cloth.params import ClothParams, Finger  # noqa: E402
-from flatten.cloth import GRAVITY, ClothSpec, cantilever_chord_angle, peirce_bending_length, pressed_stack_motion  # noqa: E402
+from flatten.cloth import (  # noqa: E402
+    ClothSpec,
+    cantilever_chord_angle,
+    peirce_bending_length,
+    pressed_stack_motion,
+    ruck_opening_height,
+)
 from flatten.operators import CrumpleMotion, Palm, PalmGesture  # noqa: E402
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
@@ -469,8 +475,7 @@ def test_a_drag_away_from_a_ruck_slides_the_towel_once_the_crest_holds_more_than
     slack = cloth.params.size_m - middle_row_length(cloth)
     beyond = x1[:, 0] > ruck_x + 0.03
     length_beyond = float(x1[beyond, 0].max() - x1[beyond, 0].min())
-    hb = spec.bending_hysteresis_per_m / 2.0 * spec.flexural_rigidity_nm
-    h_star = hb / (spec.friction_table * spec.areal_density_kg_m2 * GRAVITY * length_beyond)
+    h_star = ruck_opening_height(spec, length_beyond)
     drag = 0.05
     press_drag(cloth, (0.5 * (x1[:, 0].min() + ruck_x), 0.0), (-1.0, 0.0), drag)
     x2 = cloth.positions()

@@ -31,11 +31,11 @@ from backends.pybullet.cloth_params import (  # noqa: E402
 from backends.pybullet.workcell import BulletOperatorSteps  # noqa: E402
 from backends.sim.cloth_health import HealthLimits, cloth_fault, sink_limit  # noqa: E402
 from flatten.cloth import (  # noqa: E402
-    GRAVITY,
     ClothSpec,
     cantilever_chord_angle,
     peirce_bending_length,
     pressed_stack_motion,
+    ruck_opening_height,
 )
 from flatten.operators import (  # noqa: E402
     CrumpleMotion,
@@ -217,8 +217,7 @@ def test_a_drag_away_from_a_ruck_slides_the_towel_once_the_crest_holds_more_than
     slack = slack_of(x1)
     beyond = x1[:, 0] > ruck_x + 0.03
     length_beyond = float(x1[beyond, 0].max() - x1[beyond, 0].min())
-    hb = SPEC.bending_hysteresis_per_m / 2.0 * SPEC.flexural_rigidity_nm
-    h_star = hb / (SPEC.friction_table * SPEC.areal_density_kg_m2 * GRAVITY * length_beyond)
+    h_star = ruck_opening_height(SPEC, length_beyond)
     drag = 0.05
     press_drag(cloth, (0.5 * (x1[:, 0].min() + ruck_x), CENTRE[1]), (-1.0, 0.0), drag)
     x2 = cloth.positions()
