@@ -164,7 +164,7 @@ class FlattenEnv(gymnasium.Env):
         # the cloth alone on the table: its colour tells it from whatever else comes into view
         if self._frame is not None and self._mask is not None:
             self._cloth_colour = fit_cloth_colour(self._frame.rgb, self._mask, self.segment)
-        steps.make_wrinkles(rng)  # 3
+        self.record.wrinkling_moves = steps.make_wrinkles(rng)  # 3
         wrinkled = self._look()
         with uninterrupted():
             self._record_coverage(self._take(0, "wrinkled", *wrinkled))

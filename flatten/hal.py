@@ -191,9 +191,10 @@ class OperatorSteps(ABC):
         """Procedure step 1: lay the cloth flat."""
 
     @abstractmethod
-    def make_wrinkles(self, rng: np.random.Generator) -> None:
+    def make_wrinkles(self, rng: np.random.Generator) -> int | None:
         """Procedure step 3: the operator wrinkles the cloth (its style is the workcell's
-        operator configuration; every random choice comes from `rng`)."""
+        operator configuration; every random choice comes from `rng`). Returns how many moves
+        it made (None where nobody counts them: a person at the real cell)."""
 
 
 class SimulatorTruth(ABC):

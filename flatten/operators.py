@@ -6,10 +6,15 @@ handles, Bullet anchors), so `operator=` means the same thing on every simulator
 - `gestures` (the paper's "manually make some wrinkles on the cloth": gentle, moderate,
   heavy): what a person does on a table. A flat palm presses a patch of cloth and slides it
   along the table: a push towards the middle (a ruck), two palms squeezing towards each other
-  (ridges), a patch dragged sideways, a patch twisted; now and then a corner or an edge is
-  flipped over. `none` makes no gesture (the flat cloth, for checks and demos).
-- `folds` (beyond the paper, out of its table): pick-lift-drop moves that fold the cloth onto
-  itself (tight wads and overlapping layers).
+  (ridges), a patch dragged sideways, a patch twisted, and a tuck: a push whose hand then lays
+  the ruck's ridge over and presses the layers with its heel (what leaves creases). `none` makes no gesture (the
+  flat cloth, for checks and demos).
+- `folds` (beyond the paper, out of its table): flaps laid over the cloth and pick-lift-drop
+  moves that fold it onto itself (tight wads and overlapping layers).
+
+A person who sees a towel still nearly flat goes on: with `until_coverage`, the operator adds
+gestures of the same style until the towel, at rest, covers less than that share of its flat
+area (`more_moves` at most).
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 FAMILIES = ("gestures", "folds")
-GESTURES = ("push", "squeeze", "drag", "twist")
+GESTURES = ("push", "squeeze", "drag", "twist", "tuck")
 
 
 @dataclass(frozen=True)
@@ -38,6 +43,9 @@ class CrumpleStyle:
         its half-size from the centre), carry_spread_deg (the carry heads for the middle, give or
         take this much).
     settle_s: simulated seconds to let the cloth come to rest after each move.
+    until_coverage: with it, more moves of the style until the towel at rest covers less than
+        this share of its flat area, seen from above (None: the drawn moves only);
+        more_moves: at most this many more.
     """
 
     name: str
@@ -57,6 +65,8 @@ class CrumpleStyle:
     pick_radius: float = 1.0
     carry_spread_deg: float = 45.0
     settle_s: float = 0.6
+    until_coverage: float | None = None
+    more_moves: int = 0
 
     def __post_init__(self) -> None:
         if self.family not in FAMILIES:
@@ -84,6 +94,10 @@ class CrumpleStyle:
             raise ValueError(f"operator.carry_spread_deg must be in [0, 180], got {self.carry_spread_deg}")
         if self.settle_s < 0:
             raise ValueError(f"operator.settle_s must be >= 0, got {self.settle_s}")
+        if self.until_coverage is not None and not 0 < self.until_coverage <= 1:
+            raise ValueError(f"operator.until_coverage must be in (0, 1] (or null), got {self.until_coverage}")
+        if self.more_moves < 0:
+            raise ValueError(f"operator.more_moves must be >= 0, got {self.more_moves}")
 
 
 @dataclass(frozen=True)
@@ -101,6 +115,13 @@ class CrumpleMotion:
     # by the cloth (taut between the hands), it slides over the cloth and lets it go. A hand
     # resting on a table presses with its own weight (~4 N) and a little more; not measured.
     palm_force_n: float = 10.0
+    # A tuck: the hand lays the ruck's ridge over (`laid_ridge`) in topple_s, then its heel
+    # presses the layers heel_press_s at each of three points. A palm pressing ~5 mm into the
+    # cloth touches a patch ~6 cm across, the cap of a ball of heel_radius_m at that depth
+    # (2 sqrt(2 r 5 mm)): a choice, not a measurement.
+    heel_radius_m: float = 0.08
+    topple_s: float = 1.0
+    heel_press_s: float = 0.3
     dt: float | None = None  # s per step of the moved patch; None: the backend's (SAPIEN
     # 1/60 s; PyBullet's cloth always steps at backend.cloth.dt)
 
@@ -168,7 +189,7 @@ def plan_gesture(style: CrumpleStyle, rng: np.random.Generator, cloth_size_m: fl
     palm slips there; a held patch here does not)."""
     kind = str(style.kinds[int(rng.integers(len(style.kinds)))])
     d = float(rng.uniform(*style.slide_m))
-    if kind == "push":
+    if kind in ("push", "tuck"):
         side = int(rng.integers(4))
         st, a = _edge_point(style, rng, side)
         hold, _ = _edge_point(style, rng, side ^ 1)
@@ -225,20 +246,26 @@ def plan_wrinkles(style: CrumpleStyle, rng: np.random.Generator, cloth_size_m: f
 
 def plan_crumple(style: CrumpleStyle, rng: np.random.Generator) -> list[PickLiftDrop]:
     """The pick-lift-drop moves of one crumpling of the folds family, drawn with `rng`."""
-    moves = []
-    for _ in range(int(rng.integers(style.picks[0], style.picks[1] + 1))):
-        s, t = 0.5 + 0.5 * style.pick_radius * rng.uniform(-1, 1, size=2)
-        inward = math.atan2(0.5 - t, 0.5 - s)
-        angle = inward + math.radians(rng.uniform(-style.carry_spread_deg, style.carry_spread_deg))
-        carry = rng.uniform(*style.carry_m)
-        moves.append(
-            PickLiftDrop(
-                grasp=(float(s), float(t)),
-                lift_m=float(rng.uniform(*style.lift_m)),
-                carry_xy=(float(carry * math.cos(angle)), float(carry * math.sin(angle))),
-            )
-        )
-    return moves
+    return [plan_pick(style, rng) for _ in range(int(rng.integers(style.picks[0], style.picks[1] + 1)))]
+
+
+def plan_pick(style: CrumpleStyle, rng: np.random.Generator) -> PickLiftDrop:
+    """One pick-lift-drop of the folds family: grabbed within `pick_radius`, carried towards
+    the middle, give or take `carry_spread_deg`."""
+    s, t = 0.5 + 0.5 * style.pick_radius * rng.uniform(-1, 1, size=2)
+    inward = math.atan2(0.5 - t, 0.5 - s)
+    angle = inward + math.radians(rng.uniform(-style.carry_spread_deg, style.carry_spread_deg))
+    carry = rng.uniform(*style.carry_m)
+    return PickLiftDrop(grasp=(float(s), float(t)), lift_m=float(rng.uniform(*style.lift_m)),
+                        carry_xy=(float(carry * math.cos(angle)), float(carry * math.sin(angle))))
+
+
+def plan_more(style: CrumpleStyle, rng: np.random.Generator, cloth_size_m: float = 0.35,
+              palm_radius_m: float = 0.035) -> PalmGesture | PickLiftDrop:
+    """One more move of the style, for an operator who sees the towel still too flat."""
+    if style.family == "folds":
+        return plan_pick(style, rng)
+    return plan_gesture(style, rng, cloth_size_m, palm_radius_m)
 
 
 def grasped_vertices(positions: np.ndarray, grid_n: int, move: PickLiftDrop | Palm, radius_m: float,
@@ -302,3 +329,68 @@ def palm_path(starts: list[np.ndarray], palms: tuple[Palm, ...], motion: Crumple
             here[:, :2] = (x[:, :2] - c) @ rot.T + c + a * np.asarray(palm.shift_xy)
             out.append(here)
         yield out
+
+
+def _unit_xy(v: np.ndarray) -> np.ndarray:
+    v = np.asarray(v, float)
+    return v / max(float(np.linalg.norm(v)), 1e-9)
+
+
+def _between_palms(positions: np.ndarray, pushed_to: np.ndarray, held_at: np.ndarray) -> np.ndarray:
+    """Which vertices lie between the two palms' centres (xy), seen along the line between them."""
+    along = held_at - pushed_to
+    share = (positions[:, :2] - pushed_to) @ along / max(float(along @ along), 1e-18)
+    return (share > 0.0) & (share < 1.0)
+
+
+def ruck_crests(positions: np.ndarray, pushed_to: np.ndarray, held_at: np.ndarray, cloth_centre: np.ndarray,
+                cloth_size_m: float, band_m: float = 0.03) -> list[np.ndarray]:
+    """Where a push raised its ruck, at three stations across it (a third of the cloth's size
+    apart, about its centre): at each, the highest cloth vertex (3,) between the pushing palm's
+    patch centre `pushed_to` and the holding palm's `held_at` (xy) within `band_m` of the
+    station's line along the push (a person looks where the cloth rose in front of the hand)."""
+    u = _unit_xy(held_at - pushed_to)
+    v = np.array([-u[1], u[0]])
+    rel = positions[:, :2] - pushed_to
+    between = _between_palms(positions, pushed_to, held_at)
+    middle = float((np.asarray(cloth_centre) - pushed_to) @ v)
+    crests = []
+    for offset in (-cloth_size_m / 3.0, 0.0, cloth_size_m / 3.0):
+        near = between & (np.abs(rel @ v - middle - offset) <= band_m)
+        if near.any():
+            ids = np.flatnonzero(near)
+            crests.append(positions[ids[np.argmax(positions[ids, 2])]].copy())
+    return crests
+
+
+def laid_ridge(positions: np.ndarray, crests: list[np.ndarray], pushed_to: np.ndarray, held_at: np.ndarray,
+               push_xy: np.ndarray, table_z: float, thickness_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """A tuck's ridge laid over: the cloth vertices of the ruck between the palms standing
+    above 0.6 of its lowest crest's height (their indices), and where the hand lays each one
+    ((k, 3)): turned over the ruck's front foot in the push direction, as far forward as it stood
+    high, on the tuck's three layers (their middles 2.5 thicknesses above the table)."""
+    u = _unit_xy(push_xy)
+    lowest = min(float(c[2]) for c in crests) - table_z
+    ids = np.flatnonzero(_between_palms(positions, pushed_to, held_at) & (positions[:, 2] - table_z > 0.6 * lowest))
+    up = positions[ids, 2] - table_z
+    laid = positions[ids].copy()
+    laid[:, :2] += up[:, None] * u
+    laid[:, 2] = table_z + 2.5 * thickness_m
+    return ids, laid
+
+
+def heel_path(points: list[np.ndarray], table_z: float, thickness_m: float, motion: CrumpleMotion,
+              dt: float) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """A tuck's hand heel (a ball of `motion.heel_radius_m`), every `dt`: its centre and
+    velocity. At each of `points` (xy) it comes down from 5 cm above to press the tuck's three
+    layers (its underside 2.5 thicknesses above the table: into the terry's pile), holds
+    `heel_press_s`, lifts."""
+    r = motion.heel_radius_m
+    for point in points:
+        down = np.array([point[0], point[1], table_z + 2.5 * thickness_m + r])
+        up = down + [0.0, 0.0, 0.05]
+        for start, goal, duration in ((up, down, 0.25), (down, down, motion.heel_press_s), (down, up, 0.2)):
+            steps = max(1, math.ceil(duration / dt))
+            velocity = (goal - start) / (steps * dt)
+            for k in range(steps):
+                yield start + velocity * (k * dt), velocity

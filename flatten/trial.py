@@ -106,6 +106,9 @@ class TrialResult:
     # vertex since the last one; Workcell.truth.deepest_sink_mm): an engine's limit reported,
     # not hidden; empty where no cloth is simulated.
     table_penetration_mm: list[float] = field(default_factory=list)
+    # How many moves the operator made to wrinkle the towel (the style's drawn ones and those it
+    # added while the towel still looked flat: operator.until_coverage); None where not counted.
+    wrinkling_moves: int | None = None
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)

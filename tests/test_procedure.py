@@ -85,7 +85,7 @@ class AlreadyFlatCell(SyntheticWorkcell):
     def __init__(self, per_drag: float = 1.0) -> None:
         super().__init__()
         self.per_drag = per_drag
-        self.operator_steps.make_wrinkles = lambda rng: None  # type: ignore[method-assign]
+        self.operator_steps.make_wrinkles = lambda rng: 0  # type: ignore[method-assign]
 
     def drag_done(self) -> None:
         self.state.scale *= self.per_drag

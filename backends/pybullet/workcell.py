@@ -139,6 +139,9 @@ class BulletOperatorSteps(SimulatedOperatorSteps):
         the arm waits at the observe pose). See BulletCloth.slide_palms."""
         self.cloth.slide_palms(gesture, self.motion, self.style.settle_s)
 
+    def let_lie(self, seconds: float) -> None:
+        self.cloth.settle(seconds)  # (Bullet's cloth stops stepping once at rest)
+
 
 class BulletTruth(SimulatedTruth):
     """Bullet's cloth mesh and, after a capture, the exact cloth mask of that image from the

@@ -26,8 +26,11 @@ from flatten.operators import (
     PalmGesture,
     PickLiftDrop,
     grasped_vertices,
+    heel_path,
+    laid_ridge,
     palm_path,
     pick_lift_drop_path,
+    ruck_crests,
 )
 
 from .config import SapienConfig
@@ -147,6 +150,11 @@ class SapienOperatorSteps(SimulatedOperatorSteps):
     def slide_palms(self, gesture: PalmGesture) -> None:
         slide_palms(self.cloth, gesture, self.motion, self.style.settle_s)
 
+    def let_lie(self, seconds: float) -> None:
+        dt = self.motion.dt or CRUMPLE_DT
+        for _ in range(max(1, math.ceil(seconds / dt))):
+            self.cloth.step(dt)
+
 
 class SapienTruth(SimulatedTruth):
     """The Warp cloth's mesh, the segmentation id of its render mesh `visual` and, after a
@@ -173,23 +181,56 @@ def slide_palms(cloth: WarpCloth, gesture: PalmGesture, motion: CrumpleMotion, s
     along the gesture; the rest of the cloth follows by its own physics. A palm holds by
     Coulomb friction (cloth.friction_skin x backend.crumple.palm_force_n): once the cloth pulls
     its patch harder than that, the palm slides over the cloth and lets it go for the rest of
-    the gesture. Then it settles."""
+    the gesture. A tuck's hand heel then rolls the ruck over and presses it (`heel_path`: a
+    kinematic ball pressing with the palm's force) while both palms still hold. Then it settles."""
     dt = motion.dt or CRUMPLE_DT
     x = cloth.positions()
     groups = [grasped_vertices(x, cloth.grid_shape[0], palm, motion.palm_radius_m, cloth.params.spacing)
               for palm in gesture.palms]
     grip = cloth.params.skin_friction * motion.palm_force_n
     holding = [True] * len(groups)
+    here = [x[g] for g in groups]
     for targets in palm_path([x[g] for g in groups], gesture.palms, motion, dt):
         held = [k for k in range(len(groups)) if holding[k]]
         cloth.grab(np.concatenate([groups[k] for k in held]), np.concatenate([targets[k] for k in held]))
         cloth.step(dt)
+        here = targets
         for k in held:
             holding[k] = cloth.pull_on(groups[k]) <= grip
         if not any(holding):
             break
+    if gesture.kind == "tuck" and all(holding):
+        tuck(cloth, gesture, groups, here, x[:, :2].mean(axis=0), motion, dt)
     cloth.release()
     for _ in range(max(1, math.ceil(settle_s / dt))):
         cloth.step(dt)
         if cloth.health():
             return
+
+
+def tuck(cloth: WarpCloth, gesture: PalmGesture, groups: list[np.ndarray], held: list[np.ndarray],
+         cloth_centre: np.ndarray, motion: CrumpleMotion, dt: float) -> None:
+    """While the palms hold their patches `groups` at `held`, the hand lays the pushed ruck's
+    ridge over (`laid_ridge`: those vertices held and moved smoothly over `motion.topple_s`),
+    then its heel presses the layers at the middle of each crest's fold (`heel_path`)."""
+    p, y = cloth.params, cloth.positions()
+    pushed_to, held_at = held[0][:, :2].mean(axis=0), held[1][:, :2].mean(axis=0)
+    crests = ruck_crests(y, pushed_to, held_at, cloth_centre, p.size_m)
+    if not crests:
+        return
+    push = np.asarray(gesture.palms[0].shift_xy)
+    palms = np.concatenate(groups)
+    ridge, laid = laid_ridge(y, crests, pushed_to, held_at, push, cloth.table_z, p.thickness)
+    free = ~np.isin(ridge, palms)  # (a vertex under a palm stays with it)
+    ridge, laid = ridge[free], laid[free]
+    steps = max(1, math.ceil(motion.topple_s / dt))
+    for k in range(1, steps + 1):
+        a = k / steps
+        a = a * a * (3 - 2 * a)
+        cloth.grab(np.concatenate([palms, ridge]), np.concatenate([*held, y[ridge] + a * (laid - y[ridge])]))
+        cloth.step(dt)
+    u = push / max(float(np.linalg.norm(push)), 1e-9)
+    middles = [c[:2] + 0.5 * float(c[2] - cloth.table_z) * u for c in crests]
+    for centre, velocity in heel_path(middles, cloth.table_z, p.thickness, motion, dt):
+        cloth.grab(palms, np.concatenate(held))
+        cloth.step(dt, Finger(centre, motion.heel_radius_m, velocity, force=motion.palm_force_n))

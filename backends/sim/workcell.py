@@ -17,7 +17,7 @@ from backends.sim.camera import SimulatedCamera
 from backends.sim.impedance_arm import ImpedanceArm
 from flatten import hal
 from flatten.metrics import top_down_area
-from flatten.operators import CrumpleMotion, CrumpleStyle, PalmGesture, PickLiftDrop, plan_wrinkles
+from flatten.operators import CrumpleMotion, CrumpleStyle, PalmGesture, PickLiftDrop, plan_more, plan_wrinkles
 from flatten.timing import CLOTH_STEPS, WRINKLING, NoTimer, StageTimer
 
 
@@ -41,15 +41,57 @@ class SimulatedOperatorSteps(hal.OperatorSteps):
         self.cloth.reset_flat()
         self.arm.reset()
 
-    def make_wrinkles(self, rng: np.random.Generator) -> None:
+    def make_wrinkles(self, rng: np.random.Generator) -> int:
+        """The style's drawn moves; then, with `style.until_coverage`, one more move of the
+        style at a time while the towel at rest (`settle_to_rest`) still covers that share of
+        its flat area or more (`style.more_moves` at most). Returns how many moves it made."""
+        style, size, palm = self.style, self.cloth.params.size_m, self.motion.palm_radius_m
+        made = 0
         with self.timer.stage(WRINKLING):
-            for move in plan_wrinkles(self.style, rng, self.cloth.params.size_m, self.motion.palm_radius_m):
-                if isinstance(move, PalmGesture):
-                    self.slide_palms(move)
-                else:
-                    self.pick_lift_drop(move)
-                if self.health():
-                    return
+            for move in plan_wrinkles(style, rng, size, palm):
+                made += 1
+                if self._make(move):
+                    return made
+            if style.until_coverage is None:
+                return made
+            for _ in range(style.more_moves):
+                if self.settle_to_rest() < style.until_coverage:
+                    break
+                more = plan_more(style, rng, size, palm)
+                made += 1
+                if self._make(more):
+                    break
+            else:
+                self.settle_to_rest()
+        return made
+
+    def _make(self, move: PalmGesture | PickLiftDrop) -> bool:
+        """One move; whether the cloth broke."""
+        if isinstance(move, PalmGesture):
+            self.slide_palms(move)
+        else:
+            self.pick_lift_drop(move)
+        return self.health() is not None
+
+    def coverage(self) -> float:
+        """The towel's area seen from above over its flat area: what the operator looks at."""
+        return top_down_area(self.cloth.positions(), self.cloth.faces()) / float(self.cloth.flat_area())
+
+    def settle_to_rest(self, chunk_s: float = 0.5, still: float = 0.002, longest_s: float = 5.0) -> float:
+        """Let the cloth lie, `chunk_s` at a time, until its coverage moves less than `still`
+        over a chunk (`longest_s` at most); returns that coverage."""
+        before = self.coverage()
+        for _ in range(max(1, round(longest_s / chunk_s))):
+            self.let_lie(chunk_s)
+            now = self.coverage()
+            if abs(now - before) < still or self.health():
+                return now
+            before = now
+        return before
+
+    @abstractmethod
+    def let_lie(self, seconds: float) -> None:
+        """Step the cloth, untouched, for `seconds`."""
 
     @abstractmethod
     def slide_palms(self, gesture: PalmGesture) -> None:

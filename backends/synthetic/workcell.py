@@ -100,9 +100,10 @@ class SyntheticOperator(OperatorSteps):
         self.state.scale, self.state.wrinkle = 1.0, 0.0
         self.state.rng = np.random.default_rng(self.seed)
 
-    def make_wrinkles(self, rng: np.random.Generator) -> None:
+    def make_wrinkles(self, rng: np.random.Generator) -> int:
         self.state.scale = self.wrinkled_scale * float(rng.uniform(0.95, 1.05))
         self.state.wrinkle = 0.3
+        return 1
 
 
 class SyntheticTruth(SimulatorTruth):

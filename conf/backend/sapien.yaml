@@ -7,9 +7,10 @@ cloth_every: 10              # arm physics steps (1/500 s) per cloth step
 solver:                      # the Warp cloth's own settings (backends/warp_cloth/params.py ClothParams); its
                              # physics comes from cloth=... (conf/cloth/) through ClothParams.from_spec
   resolution: 40
-  bending: springs           # springs: skip-one distance springs (the study's towel; far too soft at small
-                             # angles); hinges: Peirce's cantilever as cloth.bending_length_m says (docs/towel.md),
-                             # stepped at 1/2400 s unless substep_dt is given (HINGE_SUBSTEP_DT)
+  bending: hinges            # hinges: Peirce's cantilever as cloth.bending_length_m says, with plastic set beyond
+                             # cloth.bending_yield_curvature_per_m (docs/towel.md), stepped at 1/2400 s unless
+                             # substep_dt is given (HINGE_SUBSTEP_DT); springs: skip-one distance springs (far
+                             # too soft at small angles, their wrinkles kept by the solver: the earlier study's)
   substep_dt: null           # s; null: the bending model's own (springs 1/1200 s, hinges 1/2400 s:
                              # experiments/paper-study/cloth_convergence.py)
   dahl_ratio: 4.0            # hinges: Dahl's friction spring over the hinge's stiffness (an engine convention;

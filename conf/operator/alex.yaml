@@ -7,3 +7,5 @@ lift_m: [0.05, 0.10]
 carry_m: [0.04, 0.10]
 pick_radius: 0.9
 settle_s: 0.6
+until_coverage: 0.94  # (see gentle.yaml)
+more_moves: 8

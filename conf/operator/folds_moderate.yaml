@@ -7,3 +7,5 @@ carry_m: [0.05, 0.12]
 pick_radius: 0.9
 carry_spread_deg: 45
 settle_s: 0.6
+until_coverage: 0.94  # (see gentle.yaml)
+more_moves: 8

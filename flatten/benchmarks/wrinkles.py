@@ -3,8 +3,9 @@
 
 What each operator style leaves on the table: the paper's steps 1-3 (lay flat, capture,
 wrinkle, capture) of the same seeded trials a study runs, without any drag. Prints one JSON
-line per trial (initial R = F / C, as the procedure measures it) and one per style (median and
-range). With `out=DIR` it writes each wrinkled image as DIR/BACKEND_OPERATOR_tTRIAL.png and
+line per trial (initial R = F / C, as the procedure measures it by the camera; the mesh's R, the
+towel's own area seen from above over its flat area; the operator's moves) and one per style
+(median and range). With `out=DIR` it writes each wrinkled image as DIR/BACKEND_OPERATOR_tTRIAL.png and
 DIR/BACKEND_initial_states.png: the first three trials of each style, one row a style, R0 on each.
 """
 
@@ -66,6 +67,8 @@ def bench_wrinkles(argv: list[str]) -> Iterator[dict[str, Any]]:
         if spec.backend == "real":
             raise UsageError("the wrinkles bench needs a simulated backend (sapien or pybullet)")
         initial: list[float] = []
+        mesh: list[float] = []
+        moves: list[int] = []
         shown: list[np.ndarray] = []
         with make_workcell(spec.backend, spec.backend_config, spec.operator) as cell:
             for spec in op_specs:
@@ -73,19 +76,26 @@ def bench_wrinkles(argv: list[str]) -> Iterator[dict[str, Any]]:
                 result = run_trial(cell, _StopBeforeTheFirstDrag(), spec.protocol, spec.segment,
                                    np.random.default_rng(spec.seed), observer=keep)
                 r0 = result.relative_coverage[0] if result.relative_coverage else float("nan")
+                mesh_r0 = result.cloth_relative_coverage[0] if result.cloth_relative_coverage else float("nan")
                 trouble = cell.health()
                 initial.append(r0)
+                mesh.append(mesh_r0)
+                moves.append(result.wrinkling_moves or 0)
                 if out is not None and keep.rgb is not None:
                     cv2.imwrite(str(out / f"{spec.backend}_{op}_t{spec.trial}.png"), keep.rgb[:, :, ::-1])
                     if len(shown) < 3:
                         shown.append(_tile(keep.rgb, f"{op} t{spec.trial}  R0 {r0:.2f}"))
                 yield {"bench": "wrinkles", "backend": spec.backend, "cloth": spec.cloth.name, "operator": op,
-                       "trial": spec.trial, "initial_R": round(r0, 4), "health": trouble}
+                       "trial": spec.trial, "initial_R": round(r0, 4), "initial_mesh_R": round(mesh_r0, 4),
+                       "moves": result.wrinkling_moves, "health": trouble}
         if shown:
             rows.append(shown)
         yield {"bench": "wrinkles", "backend": spec.backend, "cloth": spec.cloth.name, "operator": op,
                "trials": len(initial), "initial_R_median": round(float(np.median(initial)), 4),
-               "initial_R_min": round(float(np.min(initial)), 4), "initial_R_max": round(float(np.max(initial)), 4)}
+               "initial_R_min": round(float(np.min(initial)), 4), "initial_R_max": round(float(np.max(initial)), 4),
+               "initial_mesh_R_median": round(float(np.median(mesh)), 4),
+               "initial_mesh_R_max": round(float(np.max(mesh)), 4),
+               "moves_median": float(np.median(moves)), "moves_min": min(moves), "moves_max": max(moves)}
     if out is not None and rows:
         width = max(len(r) for r in rows)
         blank = np.full_like(rows[0][0], 255)

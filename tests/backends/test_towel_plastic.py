@@ -11,11 +11,13 @@ import pytest
 
 pytest.importorskip("warp")
 
+from backends.sapien.workcell import slide_palms  # noqa: E402
 from backends.warp_cloth.cantilever import CONTROL_DT, hang_flap  # noqa: E402
 from backends.warp_cloth.cloth import WarpCloth  # noqa: E402
 from backends.warp_cloth.crease import crease_recovery, flipped_corner, plastic_set, pressed_fold  # noqa: E402
 from backends.warp_cloth.params import ClothParams  # noqa: E402
 from flatten.cloth import ClothSpec, peirce_bending_length  # noqa: E402
+from flatten.operators import CrumpleMotion, Palm, PalmGesture  # noqa: E402
 
 # AATCC 66 / ISO 2313 on untreated woven cotton (the nearest measured class to a terry towel):
 # roughly 40-90 deg of recovery out of 180 (conf/cloth/towel.yaml)
@@ -151,3 +153,28 @@ def test_a_flipped_corner_stays_once_a_hand_presses_its_crease():
           f"pressed on elastic hinges {elastic:.4f}")
     assert laid > 0.99 and elastic > 0.99
     assert pressed < 0.95
+
+
+def test_a_ruck_tucked_by_the_hand_heel_stays_and_an_elastic_one_opens():
+    """Prediction: a palm pushing the towel's edge 8 cm towards the other, held, raises a ruck
+    that holds the 8 cm of excess (a 35 cm towel: coverage ~0.77 while held). The operator's
+    tuck (`slide_palms`, kind "tuck") rolls it over with the hand heel and presses its three
+    layers: its two fold lines bend to ~1/thickness (~500 1/m), far past the yield, and set. Once
+    everything lets go, a set crease springs back with at most B k_y = 0.0090 N m/m, and the
+    tuck's layers lie on each other (cloth on cloth 0.8): most of the excess stays, coverage
+    below 1 - push / (2 size) = 0.886 3 s after. On elastic hinges (no yield) the walls spring
+    open and the ruck flattens as a released elastic ruck does (Vella et al.): above 0.98."""
+    def tucked(yields: bool) -> float:
+        params = ClothParams.from_spec(ClothSpec(), bending="hinges")
+        cloth = WarpCloth(params if yields else dataclasses.replace(params, bend_yield_m=0.0))
+        cloth.reset_flat()
+        push = PalmGesture("tuck", (Palm((0.15, 0.5), (0.08, 0.0)), Palm((0.85, 0.5))))
+        slide_palms(cloth, push, CrumpleMotion(), settle_s=3.0)
+        assert cloth.health() is None
+        return cloth.coverage_area() / cloth.flat_area()
+
+    kept, elastic = tucked(True), tucked(False)
+    print(f"\n8 cm push tucked and pressed by the heel: coverage 3 s after {kept:.4f}; "
+          f"on elastic hinges {elastic:.4f}")
+    assert kept < 1 - 0.08 / (2 * 0.35)
+    assert elastic > 0.98
