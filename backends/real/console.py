@@ -69,10 +69,15 @@ def wrinkle_instructions(style: CrumpleStyle, rng: np.random.Generator) -> str:
                         f"turn it {math.degrees(palm.turn_rad):+.0f} deg" if palm.turn_rad else
                         f"slide it {_heading(palm.shift_xy)}")
                 hands.append(f"a flat palm on the cloth {_where(palm.grasp)}: {what}")
-            lines.append(f"  {i}. {m.kind}, palms on the table: " + "; ".join(hands))
+            then = ("; then, both palms still down, lay the ruck's ridge over the way you pushed and press "
+                    "the layers flat with the heel of your hand" if m.kind == "tuck" else "")
+            lines.append(f"  {i}. {m.kind}, palms on the table: " + "; ".join(hands) + then)
         else:
             lines.append(f"  {i}. grab it {_where(m.grasp)}; lift {100 * m.lift_m:.0f} cm, carry {_heading(m.carry_xy)}, "
                          "drop it")
+    if style.until_coverage is not None:
+        lines.append(f"  Then, while the towel still looks nearly flat (more than {100 * style.until_coverage:.0f} % of "
+                     f"its flat area covered), add moves of this kind, {style.more_moves} at most.")
     return "\n".join(lines)
 
 

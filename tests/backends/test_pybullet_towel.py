@@ -15,8 +15,6 @@ import zlib
 
 import numpy as np
 import pytest
-import yaml
-from conftest import REPO
 
 pytest.importorskip("pybullet")
 
@@ -356,8 +354,10 @@ def test_a_drag_on_a_heavily_wrinkled_towel_stays_healthy():
     goes through the table deeper than the towel's thickness (the sink limit of a towel,
     backends/sim/cloth_health.py), no edge stretches past 2x."""
     cloth = towel()
-    raw = yaml.safe_load((REPO / "conf" / "operator" / "heavy.yaml").read_text())
-    style = CrumpleStyle(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items()})
+    # the heavy style that found this limit (pushes, squeezes, drags, twists and flips; today's
+    # heavy tucks instead of flipping, and its trial 0 stays on the table)
+    style = CrumpleStyle("heavy", gestures=(3, 4), slide_m=(0.07, 0.12), twist_deg=(30.0, 50.0), flip_chance=0.5,
+                         flap_m=(0.06, 0.11), settle_s=0.6, kinds=("push", "squeeze", "drag", "twist"))
     # the wrinkling stream of trial 0 (flatten/config.py seeds, flatten/procedure.py spawns)
     trial_rng = np.random.default_rng(zlib.crc32(f"{style.name}:0".encode()))
     rng = np.random.default_rng(np.random.SeedSequence(int(trial_rng.integers(2**63))).spawn(2)[0])
