@@ -363,20 +363,31 @@ def ruck_crests(positions: np.ndarray, pushed_to: np.ndarray, held_at: np.ndarra
     return crests
 
 
-def laid_ridge(positions: np.ndarray, crests: list[np.ndarray], pushed_to: np.ndarray, held_at: np.ndarray,
-               push_xy: np.ndarray, table_z: float, thickness_m: float) -> tuple[np.ndarray, np.ndarray]:
-    """A tuck's ridge laid over: the cloth vertices of the ruck between the palms standing
-    above 0.6 of its lowest crest's height (their indices), and where the hand lays each one
-    ((k, 3)): turned over the ruck's front foot in the push direction, as far forward as it stood
-    high, on the tuck's three layers (their middles 2.5 thicknesses above the table)."""
+def laid_ridge(positions: np.ndarray, pushed_to: np.ndarray, held_at: np.ndarray, push_xy: np.ndarray,
+               table_z: float, thickness_m: float, band_m: float = 0.015) -> tuple[np.ndarray, np.ndarray]:
+    """A tuck's ruck laid over: the cloth vertices of the ruck between the palms (their
+    indices), and where the hand lays each one ((k, 3)). Each cross-section of the ruck (within
+    `band_m` along it) has its own height H. A vertex h above the table is turned over the ruck's
+    front foot in the push direction, as far forward as it stood above H / 2, down onto the tuck's
+    layers (four thicknesses above the table), and goes the share (h - 0.1 H) / 0.9 H of that way:
+    its crest all of it, its feet none. (Held in full from a height up, or only its crest, the
+    ruck's edges across the held line stretched past 2.5x: the free cloth under the laid layers
+    cannot follow.) Where the ruck stands lower than twice the layers' height, the cloth stays."""
     u = _unit_xy(push_xy)
-    lowest = min(float(c[2]) for c in crests) - table_z
-    ids = np.flatnonzero(_between_palms(positions, pushed_to, held_at) & (positions[:, 2] - table_z > 0.6 * lowest))
-    up = positions[ids, 2] - table_z
+    v = np.array([-u[1], u[0]])
+    height = positions[:, 2] - table_z
+    between = np.flatnonzero(_between_palms(positions, pushed_to, held_at))
+    across = positions[between, :2] @ v
+    near = np.abs(across[:, None] - across[None, :]) <= band_m
+    local = np.where(near, height[between][None, :], -np.inf).max(axis=1)  # each one's cross-section's H
+    share = np.clip((height[between] - 0.1 * local) / (0.9 * np.maximum(local, 1e-9)), 0.0, 1.0)
+    layers = 4.0 * thickness_m
+    keep = (share > 0.0) & (local > 2.0 * layers)
+    ids, share, local = between[keep], share[keep], local[keep]
     laid = positions[ids].copy()
-    laid[:, :2] += up[:, None] * u
-    laid[:, 2] = table_z + 2.5 * thickness_m
-    return ids, laid
+    laid[:, :2] += np.maximum(height[ids] - 0.5 * local, 0.0)[:, None] * u
+    laid[:, 2] = np.minimum(positions[ids, 2], table_z + layers)  # (nothing is lifted)
+    return ids, positions[ids] + share[:, None] * (laid - positions[ids])
 
 
 def heel_path(points: list[np.ndarray], table_z: float, thickness_m: float, motion: CrumpleMotion,

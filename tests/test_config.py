@@ -17,11 +17,12 @@ def spec_for(*overrides: str) -> TrialSpec:
 
 
 @pytest.mark.parametrize("overrides, substep_dt", [
-    ((), 1.0 / 1200.0), (("backend.solver.bending=hinges",), 1.0 / 2400.0),
-    (("backend.solver.bending=hinges", "backend.solver.substep_dt=0.0005"), 0.0005)])
+    ((), 1.0 / 2400.0), (("backend.solver.bending=springs",), 1.0 / 1200.0),
+    (("backend.solver.substep_dt=0.0005",), 0.0005)])
 def test_the_warp_cloth_steps_at_its_bending_models_substep_unless_told(overrides, substep_dt):
     """backend.solver.substep_dt is listed (null) in the SAPIEN config, so the run's command line
-    sets it as it is; left null, the springs step at 1/1200 s and the hinges at 1/2400 s."""
+    sets it as it is; left null, the hinges (the default) step at 1/2400 s and the springs at
+    1/1200 s."""
     spec = spec_for(*overrides)
     assert spec.backend_config.cloth.substep_dt == pytest.approx(substep_dt)
 

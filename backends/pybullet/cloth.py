@@ -316,10 +316,9 @@ class BulletCloth:
         to a palm body of its own put down at the patch's centre, as the patch lay (its z is
         kept: the palm presses it onto the table); the palms move and turn along `palm_path`
         (position, yaw and their rates every step), the rest of the cloth follows by its own
-        physics; then release and settle (`settle_s` at most). A tuck is its push only: Bullet's
-        hands here are anchors, not colliders, and a ridge laid over by one rigid anchor blew
-        Bullet's cloth up (1 of 2 tries); Bullet's towel keeps its rucks by its own means
-        (docs/towel.md)."""
+        physics; then release and settle (`settle_s` at most). A tuck is its push only: a ridge
+        laid over by one rigid anchor, or pressed by a rigid sphere collider, blew Bullet's
+        cloth up; Bullet's towel keeps its rucks by its own means (docs/towel.md)."""
         dt = self.params.dt
         x = self.positions()
         groups = [grasped_vertices(x, self.grid_shape[0], palm, motion.palm_radius_m, self.params.spacing)

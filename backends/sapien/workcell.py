@@ -220,7 +220,7 @@ def tuck(cloth: WarpCloth, gesture: PalmGesture, groups: list[np.ndarray], held:
         return
     push = np.asarray(gesture.palms[0].shift_xy)
     palms = np.concatenate(groups)
-    ridge, laid = laid_ridge(y, crests, pushed_to, held_at, push, cloth.table_z, p.thickness)
+    ridge, laid = laid_ridge(y, pushed_to, held_at, push, cloth.table_z, p.thickness)
     free = ~np.isin(ridge, palms)  # (a vertex under a palm stays with it)
     ridge, laid = ridge[free], laid[free]
     steps = max(1, math.ceil(motion.topple_s / dt))

@@ -191,9 +191,10 @@ class ClothParams:
         if solver.get("bending", cls.bending) == "hinges":
             hinge_k = hinge_bending_stiffness(spec, spacing)
             friction = hinge_friction_force(spec) if solver.get("hinge_hysteresis", cls.hinge_hysteresis) else 0.0
+            ratio = float(solver.get("dahl_ratio", cls.dahl_ratio))  # (> 0: __post_init__ says so by name)
             bending: dict[str, Any] = dict(
                 bend_compliance=1.0 / hinge_k, bend_slack_m=0.0, bend_friction_n=friction,
-                bend_friction_compliance=1.0 / (float(solver.get("dahl_ratio", cls.dahl_ratio)) * hinge_k),
+                bend_friction_compliance=1.0 / (ratio * hinge_k) if ratio > 0 else 0.0,
                 bend_yield_m=hinge_yield_bend(spec, spacing))
             if "substep_dt" not in solver:
                 bending["substep_dt"] = HINGE_SUBSTEP_DT
