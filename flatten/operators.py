@@ -7,8 +7,8 @@ handles, Bullet anchors), so `operator=` means the same thing on every simulator
   heavy): what a person does on a table. A flat palm presses a patch of cloth and slides it
   along the table: a push towards the middle (a ruck), two palms squeezing towards each other
   (ridges), a patch dragged sideways, a patch twisted, and a tuck: a push whose hand then lays
-  the ruck's ridge over and presses the layers with its heel (what leaves creases). `none` makes no gesture (the
-  flat cloth, for checks and demos).
+  the ruck's ridge over and presses the layers with its heel (what leaves creases). `none`
+  makes no gesture (the flat cloth, for checks and demos).
 - `folds` (beyond the paper, out of its table): flaps laid over the cloth and pick-lift-drop
   moves that fold it onto itself (tight wads and overlapping layers).
 
