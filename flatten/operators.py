@@ -390,14 +390,16 @@ def laid_ridge(positions: np.ndarray, pushed_to: np.ndarray, held_at: np.ndarray
     return ids, positions[ids] + share[:, None] * (laid - positions[ids])
 
 
-def heel_path(points: list[np.ndarray], table_z: float, thickness_m: float, motion: CrumpleMotion,
-              dt: float) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+def heel_path(crests: list[np.ndarray], push_xy: np.ndarray, table_z: float, thickness_m: float,
+              motion: CrumpleMotion, dt: float) -> Iterator[tuple[np.ndarray, np.ndarray]]:
     """A tuck's hand heel (a ball of `motion.heel_radius_m`), every `dt`: its centre and
-    velocity. At each of `points` (xy) it comes down from 5 cm above to press the tuck's three
-    layers (its underside 2.5 thicknesses above the table: into the terry's pile), holds
-    `heel_press_s`, lifts."""
+    velocity. At the middle of each laid crest's fold (the crest, half its height on in the push
+    direction `push_xy`) it comes down from 5 cm above to press the tuck's layers (its underside
+    2.5 thicknesses above the table: into the terry's pile), holds `heel_press_s`, lifts."""
     r = motion.heel_radius_m
-    for point in points:
+    u = _unit_xy(push_xy)
+    for crest in crests:
+        point = crest[:2] + 0.5 * float(crest[2] - table_z) * u
         down = np.array([point[0], point[1], table_z + 2.5 * thickness_m + r])
         up = down + [0.0, 0.0, 0.05]
         for start, goal, duration in ((up, down, 0.25), (down, down, motion.heel_press_s), (down, up, 0.2)):

@@ -100,7 +100,6 @@ class PersonAtTheCell(OperatorSteps):
     def make_wrinkles(self, rng: np.random.Generator) -> None:
         self.console.confirm(wrinkle_instructions(self.style, rng))
         self._lay_towel(wrinkled=True, seed=1)
-        return None
 
     def _lay_towel(self, wrinkled: bool, seed: int) -> None:
         if self.rehearsal is not None:  # the rehearsal's person does it

@@ -181,8 +181,8 @@ def slide_palms(cloth: WarpCloth, gesture: PalmGesture, motion: CrumpleMotion, s
     along the gesture; the rest of the cloth follows by its own physics. A palm holds by
     Coulomb friction (cloth.friction_skin x backend.crumple.palm_force_n): once the cloth pulls
     its patch harder than that, the palm slides over the cloth and lets it go for the rest of
-    the gesture. A tuck's hand heel then rolls the ruck over and presses it (`heel_path`: a
-    kinematic ball pressing with the palm's force) while both palms still hold. Then it settles."""
+    the gesture. A tuck then lays the ruck over and presses it with the hand's heel (`tuck`)
+    while both palms still hold. Then it settles."""
     dt = motion.dt or CRUMPLE_DT
     x = cloth.positions()
     groups = [grasped_vertices(x, cloth.grid_shape[0], palm, motion.palm_radius_m, cloth.params.spacing)
@@ -212,7 +212,8 @@ def tuck(cloth: WarpCloth, gesture: PalmGesture, groups: list[np.ndarray], held:
          cloth_centre: np.ndarray, motion: CrumpleMotion, dt: float) -> None:
     """While the palms hold their patches `groups` at `held`, the hand lays the pushed ruck's
     ridge over (`laid_ridge`: those vertices held and moved smoothly over `motion.topple_s`),
-    then its heel presses the layers at the middle of each crest's fold (`heel_path`)."""
+    then its heel (a kinematic ball pressing with the palm's force) presses the layers at the
+    middle of each crest's fold (`heel_path`)."""
     p, y = cloth.params, cloth.positions()
     pushed_to, held_at = held[0][:, :2].mean(axis=0), held[1][:, :2].mean(axis=0)
     crests = ruck_crests(y, pushed_to, held_at, cloth_centre, p.size_m)
@@ -229,8 +230,6 @@ def tuck(cloth: WarpCloth, gesture: PalmGesture, groups: list[np.ndarray], held:
         a = a * a * (3 - 2 * a)
         cloth.grab(np.concatenate([palms, ridge]), np.concatenate([*held, y[ridge] + a * (laid - y[ridge])]))
         cloth.step(dt)
-    u = push / max(float(np.linalg.norm(push)), 1e-9)
-    middles = [c[:2] + 0.5 * float(c[2] - cloth.table_z) * u for c in crests]
-    for centre, velocity in heel_path(middles, cloth.table_z, p.thickness, motion, dt):
+    for centre, velocity in heel_path(crests, push, cloth.table_z, p.thickness, motion, dt):
         cloth.grab(palms, np.concatenate(held))
         cloth.step(dt, Finger(centre, motion.heel_radius_m, velocity, force=motion.palm_force_n))

@@ -21,6 +21,12 @@ from flatten.operators import CrumpleMotion, CrumpleStyle, PalmGesture, PickLift
 from flatten.timing import CLOTH_STEPS, WRINKLING, NoTimer, StageTimer
 
 
+def mesh_coverage(cloth: Any) -> float:
+    """The engine's cloth (positions(), faces(), flat_area()) seen from above over its flat area:
+    one raster for every engine and for results backfilled from a recording."""
+    return top_down_area(cloth.positions(), cloth.faces()) / float(cloth.flat_area())
+
+
 class SimulatedOperatorSteps(hal.OperatorSteps):
     """Steps 1 and 3 as a script on the engine's `cloth` (reset_flat(), params.size_m): the arm
     waits at the observe pose, as the operator's hands do the work. `style` is the operator's
@@ -74,8 +80,8 @@ class SimulatedOperatorSteps(hal.OperatorSteps):
         return self.health() is not None
 
     def coverage(self) -> float:
-        """The towel's area seen from above over its flat area: what the operator looks at."""
-        return top_down_area(self.cloth.positions(), self.cloth.faces()) / float(self.cloth.flat_area())
+        """What the operator looks at: the towel's area seen from above over its flat area."""
+        return mesh_coverage(self.cloth)
 
     def settle_to_rest(self, chunk_s: float = 0.5, still: float = 0.002, longest_s: float = 5.0) -> float:
         """Let the cloth lie, `chunk_s` at a time, until its coverage moves less than `still`
@@ -115,8 +121,7 @@ class SimulatedTruth(hal.SimulatorTruth):
         return robot_model.tool_T_cam()
 
     def cloth_coverage(self) -> float:
-        # one raster for every engine and for results backfilled from a recording
-        return top_down_area(self.cloth.positions(), self.cloth.faces()) / float(self.cloth.flat_area())
+        return mesh_coverage(self.cloth)
 
     def deepest_sink_mm(self) -> float:
         return float(self.cloth.take_deepest_sink_mm())
